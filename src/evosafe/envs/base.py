@@ -1,0 +1,105 @@
+"""The batched environment interface every task of evosafe implements.
+
+``step(actions)`` advances all ``num_envs`` sub-environments at once and returns
+``(obs, reward, cost, terminated, truncated, info)``:
+
+* ``obs`` ``(num_envs, obs_dim)`` float32, already the first observation of a new episode for
+  sub-environments whose episode ended in this step (automatic reset);
+* ``reward``, ``cost`` ``(num_envs,)`` float64; ``terminated``, ``truncated`` ``(num_envs,)`` bool;
+* ``info["final_obs"]`` ``(num_envs, obs_dim)``: the observation reached by this step *before* any
+  reset. Where ``truncated`` is set the learner bootstraps from it (the episode was cut by the time
+  limit, not ended by the task); elsewhere it equals ``obs``.
+* ``info["episode_return"]``, ``info["episode_cost"]``, ``info["episode_length"]``
+  ``(num_envs,)``: totals of the episodes that ended in this step, valid where
+  ``terminated | truncated``.
+
+Spaces follow Gymnasium's vector convention: ``single_observation_space`` and
+``single_action_space`` describe one sub-environment, ``observation_space`` and ``action_space``
+the stacked batch.  Actions are expected in ``action_space``; values outside its bounds are clipped
+before they reach the simulator (the learner keeps the raw sample).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+from ..errors import EvosafeError
+
+
+def batch_space(space: spaces.Box, n: int) -> spaces.Box:
+    low = np.repeat(space.low[None], n, axis=0)
+    high = np.repeat(space.high[None], n, axis=0)
+    return spaces.Box(low=low, high=high, dtype=space.dtype)
+
+
+class VecEnv:
+    """Base class: holds the spaces, validates actions and keeps the episode tallies."""
+
+    env_id: str
+    max_episode_steps: int
+
+    def __init__(self, num_envs: int, obs_space: spaces.Box, act_space: spaces.Box):
+        self.num_envs = num_envs
+        self.single_observation_space = obs_space
+        self.single_action_space = act_space
+        self.observation_space = batch_space(obs_space, num_envs)
+        self.action_space = batch_space(act_space, num_envs)
+        self._ep_ret = np.zeros(num_envs)
+        self._ep_cost = np.zeros(num_envs)
+        self._ep_len = np.zeros(num_envs, dtype=np.int64)
+
+    # -- to be provided by each task ----------------------------------------------------------
+    def reset(self, seed=None):
+        raise NotImplementedError
+
+    def step(self, actions):
+        raise NotImplementedError
+
+    def render(self, index: int = 0) -> np.ndarray:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    # -- shared machinery ---------------------------------------------------------------------
+    def check_actions(self, actions) -> np.ndarray:
+        """Return the actions as a float64 array clipped to the bounds, or raise naming the fault."""
+        a = np.asarray(actions, dtype=np.float64)
+        want = (self.num_envs,) + self.single_action_space.shape
+        if a.shape != want:
+            raise EvosafeError(
+                f"{self.env_id}: actions must have shape {want} (num_envs, action_dim), got {a.shape}"
+            )
+        if not np.isfinite(a).all():
+            raise EvosafeError(f"{self.env_id}: actions contain NaN or infinite values")
+        return np.clip(a, self.single_action_space.low, self.single_action_space.high)
+
+    def _tally(self, reward, cost, done) -> dict:
+        """Add this step to the running episode totals; report and clear those that ended."""
+        self._ep_ret += reward
+        self._ep_cost += cost
+        self._ep_len += 1
+        out = {
+            "episode_return": np.where(done, self._ep_ret, 0.0),
+            "episode_cost": np.where(done, self._ep_cost, 0.0),
+            "episode_length": np.where(done, self._ep_len, 0),
+        }
+        self._ep_ret[done] = 0.0
+        self._ep_cost[done] = 0.0
+        self._ep_len[done] = 0
+        return out
+
+    def _clear_tallies(self) -> None:
+        self._ep_ret[:] = 0.0
+        self._ep_cost[:] = 0.0
+        self._ep_len[:] = 0
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.env_id} num_envs={self.num_envs}>"

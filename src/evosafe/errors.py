@@ -1,0 +1,11 @@
+"""The one error type a user can cause.
+
+Anything raised as :class:`EvosafeError` is a mistake in the user's input (an unknown id, a bad
+option, a wrongly shaped array).  The command line prints its message on one line and exits with
+status 2; library callers get an ordinary ``ValueError`` subclass with a message naming what was
+wrong and what would be right.
+"""
+
+
+class EvosafeError(ValueError):
+    """A user-caused error; its message names the offending value and the accepted ones."""
