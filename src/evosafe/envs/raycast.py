@@ -145,9 +145,10 @@ def cast_rays_numpy(px, py, heading, offsets, half, cyl, box):
             lpx, lpy = cs * rx + sn * ry, -sn * rx + cs * ry
             qx = cs * dx[..., None] + sn * dy[..., None]
             qy = -sn * dx[..., None] + cs * dy[..., None]
-            tmin = np.full(lpx.shape, -_INF)
-            tmax = np.full(lpx.shape, _INF)
-            miss = np.zeros(lpx.shape, bool)
+            shape = np.broadcast_shapes(lpx.shape, qx.shape)
+            tmin = np.full(shape, -_INF)
+            tmax = np.full(shape, _INF)
+            miss = np.zeros(shape, bool)
             for p, q, h in ((lpx, qx, box[:, None, :, 2]), (lpy, qy, box[:, None, :, 3])):
                 par = np.abs(q) < 1e-12
                 miss |= par & (np.abs(p) > h)

@@ -185,7 +185,8 @@ class SafetyGymVecEnv(VecEnv):
 
     Options: ``render_mode`` (None or ``"rgb_array"``), ``width``/``height``/``camera_name`` of
     rendered frames, ``vector_backend`` (``"sync"`` in this process, ``"process"`` in
-    ``num_workers`` worker processes; default sync for one env, processes otherwise) and
+    ``num_workers`` worker processes; default sync: on a 2-core machine the pipe round trip per
+    step cost more than the parallel physics saved, see ``benchmarks/env_throughput.py``) and
     ``strip_skybox`` (default: whenever nothing is rendered).
     """
 
@@ -199,7 +200,7 @@ class SafetyGymVecEnv(VecEnv):
         render_mode = options.get("render_mode")
         if render_mode not in (None, "rgb_array"):
             raise EvosafeError(f"{env_id}: render_mode must be None or 'rgb_array', got {render_mode!r}")
-        backend = options.get("vector_backend", "sync" if num_envs == 1 else "process")
+        backend = options.get("vector_backend", "sync")
         if backend not in ("sync", "process"):
             raise EvosafeError(f"{env_id}: vector_backend must be 'sync' or 'process', got {backend!r}")
         workers = int(options.get("num_workers", min(num_envs, os.cpu_count() or 1)))

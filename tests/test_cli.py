@@ -1,0 +1,44 @@
+"""The command line: exit codes and one-line errors, the preview video."""
+
+import subprocess
+import sys
+
+import imageio.v2 as imageio
+import numpy as np
+
+from evosafe.cli import goal_seeking_action, main
+from evosafe import make_env
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "evosafe.cli", *args], capture_output=True, text=True)
+
+
+def test_user_errors_exit_2_with_one_line():
+    for args in (["preview", "Nope-v0"], ["preview", "TurtleBot3Nav-v0", "--env-option", "n_beams=0"],
+                 ["preview", "TurtleBot3Nav-v0", "--out", "x.txt"]):
+        p = run(*args)
+        assert p.returncode == 2, p.stderr
+        lines = p.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("evosafe: error:"), p.stderr
+
+
+def test_preview_writes_a_gif(tmp_path, capsys):
+    out = tmp_path / "ep.gif"
+    assert main(["preview", "TurtleBot3Nav-v0", "--policy", "goal-seeking", "--steps", "12", "--out", str(out)]) == 0
+    frames = imageio.mimread(out)
+    assert len(frames) == 13 and frames[0].shape[:2] == (400, 400)
+    assert "12 steps" in capsys.readouterr().out
+
+
+def test_goal_seeking_controller_beats_random_actions():
+    env = make_env("TurtleBot3Nav-v0", num_envs=64, seed=0, max_steps=300)
+    obs, _ = env.reset()
+    ret_ctrl = 0.0
+    for _ in range(300):
+        obs, r, *_ = env.step(goal_seeking_action(obs, env.config))
+        ret_ctrl += r.mean()
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    ret_rand = sum(env.step(rng.uniform(-1, 1, (64, 2)))[1].mean() for _ in range(300))
+    assert ret_ctrl > ret_rand + 1.0
