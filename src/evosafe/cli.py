@@ -21,13 +21,21 @@ def _parse_value(text: str):
     return yaml.safe_load(text)
 
 
-def _env_options(pairs):
+def _env_options(items):
+    """``--env-options`` as KEY=VALUE items (values read as YAML) or one YAML mapping."""
     opts = {}
-    for item in pairs or []:
-        if "=" not in item:
-            raise EvosafeError(f"--env-option expects KEY=VALUE, got {item!r}")
-        key, value = item.split("=", 1)
-        opts[key] = _parse_value(value)
+    for item in items or []:
+        if "=" in item and not item.lstrip().startswith("{"):
+            key, value = item.split("=", 1)
+            opts[key] = _parse_value(value)
+            continue
+        try:
+            value = _parse_value(item)
+        except Exception:  # noqa: BLE001 - any YAML error is the user's
+            value = None
+        if not isinstance(value, dict):
+            raise EvosafeError(f"--env-options expects KEY=VALUE items or a YAML mapping, got {item!r}")
+        opts.update(value)
     return opts
 
 
@@ -92,7 +100,7 @@ def cmd_preview(args) -> int:
     """Render one episode of an environment with a random or scripted policy."""
     from .envs import make_env
 
-    opts = _env_options(args.env_option)
+    opts = _env_options(args.env_options)
     if args.env.startswith("Safety"):
         opts.setdefault("render_mode", "rgb_array")
         os.environ.setdefault("MUJOCO_GL", "egl")
@@ -123,9 +131,16 @@ def cmd_preview(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage mistake is one line (and exit status 2), like every other error."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="evosafe", description="Safe deep RL with evolution (SM-PPO and its baselines).")
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="evosafe", description="Safe deep RL with evolution (SM-PPO and its baselines).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     e = sub.add_parser("envs", help="list the environment ids")
     e.add_argument("--all", action="store_true", help="also list every Safety-Gymnasium id")
@@ -139,9 +154,157 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--policy", choices=["random", "goal-seeking"], default="random",
                    help="random actions, or TurtleBot3Nav's scripted go-to-goal controller (default: %(default)s)")
     v.add_argument("--fps", type=int, default=10, help="frames per second (default: %(default)s)")
-    v.add_argument("--env-option", action="append", metavar="KEY=VALUE", help="environment option, repeatable")
+    v.add_argument("--env-options", nargs="+", metavar="KEY=VALUE", help="environment options")
     v.set_defaults(func=cmd_preview)
+
+    add_train_parser(sub)
+
+    ev = sub.add_parser("eval", help="run a trained policy for N episodes; mean and std of return and cost")
+    ev.add_argument("run_dir")
+    ev.add_argument("--episodes", type=int, default=10, help="episodes (default: %(default)s)")
+    ev.add_argument("--seed", type=int, default=10_000, help="seed of the first episode (default: %(default)s)")
+    ev.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean action")
+    ev.set_defaults(func=cmd_eval)
+
+    rd = sub.add_parser("render", help="write a GIF/MP4 of one episode of a trained policy")
+    rd.add_argument("run_dir")
+    rd.add_argument("--out", default="", help="output .gif, .mp4 or .png (default: RUN_DIR/episode.gif)")
+    rd.add_argument("--seed", type=int, default=10_000, help="episode seed (default: %(default)s)")
+    rd.add_argument("--steps", type=int, default=1000, help="maximum steps (default: %(default)s)")
+    rd.add_argument("--fps", type=int, default=20, help="frames per second (default: %(default)s)")
+    rd.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean action")
+    rd.set_defaults(func=cmd_render)
+
+    ex = sub.add_parser("export", help="write the deterministic policy (normalisation included) as ONNX")
+    ex.add_argument("run_dir")
+    ex.add_argument("--out", default="", help="output file (default: RUN_DIR/policy.onnx)")
+    ex.set_defaults(func=cmd_export)
     return p
+
+
+# -- train / eval / render / export ------------------------------------------------------------
+
+def add_train_parser(sub) -> None:
+    from .config import ENV_PRESETS, FIELDS, TrainConfig
+
+    t = sub.add_parser(
+        "train", help="train an agent",
+        description="Train an agent. Precedence: defaults < task presets < --config file < flags.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    t.add_argument("--config", default=None, help="YAML file of config keys (the flags' names with _)")
+    t.add_argument("--resume", metavar="RUN_DIR", default=None,
+                   help="continue an interrupted run from its checkpoint (only --steps may change)")
+    t.add_argument("--overwrite", action="store_true", help="replace a run already in the run directory")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    defaults = TrainConfig()
+    for name, f in FIELDS.items():
+        default = getattr(defaults, name)
+        presets = [f"{env}: {p[name]}" for env, p in ENV_PRESETS.items() if name in p]
+        help_text = f.metadata["help"] + (f" ({'; '.join(presets)})" if presets else "")
+        flag = "--" + name.replace("_", "-")
+        kw = dict(dest=name, default=argparse.SUPPRESS, help=help_text + f" [default: {default}]")
+        if isinstance(default, bool):
+            t.add_argument(flag, metavar="true|false", **kw)
+        elif isinstance(default, list):
+            t.add_argument(flag, nargs="+", type=int, **kw)
+        elif isinstance(default, dict):
+            t.add_argument(flag, nargs="+", metavar="KEY=VALUE", **kw)
+        else:
+            t.add_argument(flag, type=type(default), **kw)
+    t.formatter_class = argparse.HelpFormatter  # defaults are spelled out above
+    t.set_defaults(func=cmd_train)
+
+
+def cmd_train(args) -> int:
+    from .config import FIELDS, load_yaml, make_config
+    from .trainer import Trainer, TrainingStopped, check_new_run, checkpoint_path, init_run_dir, load_run_config
+    from . import checkpoint as ckpt
+
+    flags = {k: getattr(args, k) for k in FIELDS if hasattr(args, k)}
+    if "env_options" in flags:
+        flags["env_options"] = _env_options(flags["env_options"])
+    if args.resume:
+        extra = set(flags) - {"steps"}
+        if extra or args.config:
+            raise EvosafeError(f"--resume continues a run as configured; only --steps may be given, not "
+                               f"{', '.join('--' + k.replace('_', '-') for k in sorted(extra)) or '--config'}")
+        cfg = load_run_config(args.resume)
+        if "steps" in flags:
+            cfg = make_config({**cfg.to_dict(), "steps": flags["steps"]})
+        path = checkpoint_path(args.resume)
+        if not os.path.exists(path):
+            raise EvosafeError(f"{args.resume} has no checkpoint to resume from (expected {path})")
+        state = ckpt.load(path)
+        trainer = Trainer(cfg)
+        trainer.load_state_dict(state)
+        if trainer.epoch >= cfg.epochs:
+            print(f"{args.resume}: already finished ({trainer.epoch} epochs); nothing to do")
+            return 0
+        if "steps" in flags:
+            from .config import dump_yaml
+
+            ckpt.atomic_write_text(os.path.join(args.resume, "config.yaml"), dump_yaml(cfg))
+        resume = True
+    else:
+        values = load_yaml(args.config) if args.config else {}
+        values.update(flags)
+        cfg = make_config(values)
+        check_new_run(cfg, args.overwrite)
+        trainer = Trainer(cfg)  # checks the algorithm and the environment before anything is written
+        init_run_dir(cfg)
+        resume = False
+    print(f"training {cfg.algo} on {cfg.env}, seed {cfg.seed}: {cfg.epochs} epochs of {cfg.steps_per_epoch} steps -> {cfg.run_dir}")
+    try:
+        row = trainer.train(resume=resume, progress=not args.no_progress)
+    except TrainingStopped as e:
+        print(f"evosafe: {e}", file=sys.stderr)
+        return 1
+    print(f"done: {row['TotalEnvSteps']} steps, EpRet {row['Metrics/EpRet']:.3f}, EpCost {row['Metrics/EpCost']:.3f}, "
+          f"{row['Time/Total']:.1f} s")
+    return 0
+
+
+def cmd_eval(args) -> int:
+    from .evaluate import load_agent, run_episodes
+
+    agent, cfg = load_agent(args.run_dir)
+    ret, cost, length = run_episodes(agent, cfg.env, cfg.env_options, args.episodes, args.seed, not args.stochastic)
+    mode = "stochastic" if args.stochastic else "deterministic"
+    print(f"{cfg.algo} on {cfg.env}, {args.episodes} episodes ({mode}, seeds {args.seed}..{args.seed + args.episodes - 1}):")
+    print(f"  EpRet  {ret.mean():.3f} +- {ret.std():.3f}")
+    print(f"  EpCost {cost.mean():.3f} +- {cost.std():.3f}")
+    print(f"  EpLen  {length.mean():.1f}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from .evaluate import load_agent, record_episode
+
+    agent, cfg = load_agent(args.run_dir)
+    if args.steps < 1:
+        raise EvosafeError(f"--steps must be >= 1, got {args.steps}")
+    out = args.out or os.path.join(args.run_dir, "episode.gif")
+    frames, ret, cost = record_episode(agent, cfg.env, cfg.env_options, args.seed, args.steps, not args.stochastic)
+    write_video(frames, out, args.fps)
+    print(f"{cfg.env}: {len(frames) - 1} steps, return {ret:.3f}, cost {cost:.1f} -> {out}")
+    return 0
+
+
+def cmd_export(args) -> int:
+    from .envs import make_env
+    from .evaluate import load_agent
+    from .export import export_onnx
+
+    agent, cfg = load_agent(args.run_dir)
+    env = make_env(cfg.env, num_envs=1, seed=0, **cfg.env_options)
+    low, high = env.single_action_space.low, env.single_action_space.high
+    env.close()
+    out = args.out or os.path.join(args.run_dir, "policy.onnx")
+    export_onnx(agent, low, high, out)
+    print(f"wrote {out}: input 'obs' [batch, {agent.actor[0].in_features}] float32 (raw observations), "
+          f"output 'action' [batch, {agent.actor[-1].out_features}]")
+    return 0
 
 
 def main(argv=None) -> int:

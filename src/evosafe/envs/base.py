@@ -62,6 +62,13 @@ class VecEnv:
     def close(self) -> None:
         pass
 
+    def get_state(self) -> dict:
+        """The envs' full state as arrays, for exact resumption; tasks that cannot say it raise."""
+        raise NotImplementedError(f"{type(self).__name__} cannot save its state")
+
+    def set_state(self, state: dict) -> None:
+        raise NotImplementedError(f"{type(self).__name__} cannot restore a state")
+
     # -- shared machinery ---------------------------------------------------------------------
     def check_actions(self, actions) -> np.ndarray:
         """Return the actions as a float64 array clipped to the bounds, or raise naming the fault."""

@@ -397,6 +397,24 @@ class TurtleBot3NavVecEnv(VecEnv):
     def render(self, index: int = 0) -> np.ndarray:
         return self.sim.render(index)
 
+    _STATE = ("pos", "heading", "goal", "prev_action", "dist", "t", "keys", "episode", "goals_drawn",
+              "cyl", "box", "layout_drawn", "ranges")
+
+    def get_state(self) -> dict:
+        """Everything needed to continue exactly where the envs are (for checkpoints)."""
+        state = {k: getattr(self.sim, k).copy() for k in self._STATE}
+        state.update(ep_ret=self._ep_ret.copy(), ep_cost=self._ep_cost.copy(), ep_len=self._ep_len.copy())
+        return state
+
+    def set_state(self, state: dict) -> None:
+        for k in self._STATE:
+            if getattr(self.sim, k).shape != state[k].shape:
+                raise EvosafeError(f"TurtleBot3Nav-v0: saved env state {k} has shape {state[k].shape}, "
+                                   f"this env {getattr(self.sim, k).shape}")
+            setattr(self.sim, k, state[k].copy())
+        self._ep_ret, self._ep_cost, self._ep_len = state["ep_ret"].copy(), state["ep_cost"].copy(), state["ep_len"].copy()
+        self._needs_reset = False
+
 
 class TurtleBot3NavEnv(gymnasium.Env):
     """One arena as a plain Gymnasium environment: ``gymnasium.make("evosafe/TurtleBot3Nav-v0")``.

@@ -1,0 +1,89 @@
+"""Loading a trained agent from its run directory and running it for whole episodes."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import torch
+
+from . import checkpoint as ckpt
+from .agent import Agent
+from .config import make_config
+from .envs import make_env
+from .errors import EvosafeError
+
+
+def load_agent(run_dir: str):
+    """``(agent, cfg)`` from ``RUN_DIR/checkpoints/latest.pt`` (weights_only loading)."""
+    path = os.path.join(run_dir, "checkpoints", "latest.pt")
+    if not os.path.isdir(run_dir):
+        raise EvosafeError(f"{run_dir} is not a directory")
+    if not os.path.exists(path):
+        raise EvosafeError(f"{run_dir} has no checkpoint yet (expected {path})")
+    state = ckpt.load(path)
+    if not isinstance(state, dict) or state.get("format") != "evosafe-checkpoint-1":
+        raise EvosafeError(f"{path} is not an evosafe checkpoint")
+    cfg = make_config({k: v for k, v in state["config"].items()})
+    env = make_env(cfg.env, num_envs=1, seed=0, **cfg.env_options)
+    agent = Agent(env.single_observation_space.shape[0], env.single_action_space.shape[0], cfg, cfg.num_envs)
+    env.close()
+    agent.load_state_dict(state["agent"])
+    agent.eval()
+    return agent, cfg
+
+
+@torch.inference_mode()
+def run_episodes(agent, env_id: str, env_options: dict, episodes: int, seed: int, deterministic: bool = True):
+    """One episode in each of ``episodes`` batched sub-environments (seeds ``seed + i``).
+
+    Returns arrays of episodic return, cost and length. Stochastic evaluation samples from the
+    policy with torch's generator seeded by ``seed``.
+    """
+    if episodes < 1:
+        raise EvosafeError(f"--episodes must be >= 1, got {episodes}")
+    env = make_env(env_id, num_envs=episodes, seed=seed, **env_options)
+    gen = torch.Generator().manual_seed(seed)
+    try:
+        obs, _ = env.reset(seed=[seed + i for i in range(episodes)])
+        ret, cost, length = np.zeros(episodes), np.zeros(episodes), np.zeros(episodes, dtype=np.int64)
+        done = np.zeros(episodes, dtype=bool)
+        while not done.all():
+            x = agent.obs_norm(torch.as_tensor(obs))
+            mean = agent.actor(x)
+            act = mean if deterministic else mean + agent.log_std.exp() * torch.randn(mean.shape, generator=gen)
+            obs, r, c, term, trunc, info = env.step(act.numpy())
+            ended = (term | trunc) & ~done
+            ret[ended] = info["episode_return"][ended]
+            cost[ended] = info["episode_cost"][ended]
+            length[ended] = info["episode_length"][ended]
+            done |= ended
+    finally:
+        env.close()
+    return ret, cost, length
+
+
+@torch.inference_mode()
+def record_episode(agent, env_id: str, env_options: dict, seed: int, max_steps: int, deterministic: bool = True):
+    """Frames of one episode of the policy, with its return and cost."""
+    opts = dict(env_options)
+    if env_id.startswith("Safety"):
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        opts.setdefault("render_mode", "rgb_array")
+    env = make_env(env_id, num_envs=1, seed=seed, **opts)
+    gen = torch.Generator().manual_seed(seed)
+    try:
+        obs, _ = env.reset()
+        frames, ret, cost = [env.render(0)], 0.0, 0.0
+        for _ in range(max_steps):
+            mean = agent.actor(agent.obs_norm(torch.as_tensor(obs)))
+            act = mean if deterministic else mean + agent.log_std.exp() * torch.randn(mean.shape, generator=gen)
+            obs, r, c, term, trunc, _ = env.step(act.numpy())
+            ret += float(r[0])
+            cost += float(c[0])
+            frames.append(env.render(0))
+            if term[0] or trunc[0]:
+                break
+    finally:
+        env.close()
+    return frames, ret, cost

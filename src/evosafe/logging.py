@@ -1,0 +1,100 @@
+"""Run logs: ``progress.csv`` (OmniSafe column names), TensorBoard events, a terminal progress bar."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import sys
+import time
+
+from .checkpoint import atomic_write_text
+
+
+class CSVLog:
+    """Append-only CSV whose columns are fixed by its first row; rows past an epoch can be dropped."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.columns = None
+        if os.path.exists(path):
+            with open(path, newline="", encoding="utf-8") as fh:
+                header = next(csv.reader(fh), None)
+            self.columns = header or None
+
+    def truncate_after(self, column: str, value: float) -> None:
+        """Keep only rows whose ``column`` is <= ``value`` (the rows a checkpoint already covers)."""
+        if not os.path.exists(self.path):
+            return
+        with open(self.path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+        keep = [r for r in rows if float(r[column]) <= value]
+        buf = io.StringIO()
+        if self.columns:
+            w = csv.DictWriter(buf, fieldnames=self.columns)
+            w.writeheader()
+            w.writerows(keep)
+        atomic_write_text(self.path, buf.getvalue())
+
+    def write(self, row: dict) -> None:
+        new = self.columns is None
+        if new:
+            self.columns = list(row)
+        with open(self.path, "a", newline="", encoding="utf-8") as fh:
+            w = csv.DictWriter(fh, fieldnames=self.columns, extrasaction="ignore")
+            if new:
+                w.writeheader()
+            w.writerow({k: _fmt(row.get(k, "")) for k in self.columns})
+            fh.flush()
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.6g}"
+    return v
+
+
+class TensorBoard:
+    def __init__(self, log_dir: str, purge_step: int | None):
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.writer = SummaryWriter(log_dir=log_dir, purge_step=purge_step)
+
+    def write(self, row: dict, step: int) -> None:
+        for k, v in row.items():
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+                self.writer.add_scalar(k, v, step)
+        self.writer.flush()
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+class ProgressBar:
+    """One self-rewriting line on a terminal; silent when stderr is not a terminal."""
+
+    def __init__(self, total: int, start: int = 0, stream=None):
+        self.stream = stream or sys.stderr
+        self.enabled = self.stream.isatty()
+        self.total, self.start, self.t0 = total, start, time.perf_counter()
+
+    def update(self, steps: int, ep_ret: float, ep_cost: float) -> None:
+        if not self.enabled:
+            return
+        el = time.perf_counter() - self.t0
+        rate = (steps - self.start) / el if el > 0 else 0.0
+        eta = (self.total - steps) / rate if rate > 0 else float("inf")
+        frac = steps / self.total
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        eta_s = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) else "--:--:--"
+        self.stream.write(
+            f"\r[{bar}] {steps:,}/{self.total:,} steps  {rate:,.0f} steps/s  "
+            f"EpRet {ep_ret:.2f}  EpCost {ep_cost:.2f}  ETA {eta_s} "
+        )
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()

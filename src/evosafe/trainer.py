@@ -1,0 +1,210 @@
+"""The one trainer: rollout -> update -> (evolution step) -> log -> checkpoint, epoch after epoch.
+
+A run lives in a directory holding ``config.yaml`` (the resolved configuration), ``progress.csv``
+(one row per epoch), TensorBoard events in ``tb/`` and ``checkpoints/latest.pt``. The checkpoint
+holds everything needed to continue bit for bit: weights, optimiser states, normalisation
+statistics, RNG states, counters, and the environments' own state where the task can save it
+(TurtleBot3Nav can; Safety-Gymnasium's MuJoCo tasks cannot, so a resumed run there starts fresh
+episodes, seeded from the run's seed and epoch).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+import warnings
+
+import numpy as np
+import torch
+
+from . import checkpoint as ckpt
+from .agent import Agent
+from .algos import get_algo
+from .config import TrainConfig, dump_yaml, load_yaml, make_config
+from .envs import make_env
+from .errors import EvosafeError
+from .logging import CSVLog, ProgressBar, TensorBoard
+from .rollout import EpisodeLog, NonFinite, RolloutBuffer, collect
+
+RUN_FILES = ("config.yaml", "progress.csv", "evolution.csv", "tb", "checkpoints")
+
+
+class TrainingStopped(RuntimeError):
+    """Training hit non-finite numbers; the message names the epoch and the last good checkpoint."""
+
+
+def default_run_dir(cfg: TrainConfig) -> str:
+    return os.path.join("runs", f"{cfg.algo}-{cfg.env}", f"seed-{cfg.seed}")
+
+
+def checkpoint_path(run_dir: str) -> str:
+    return os.path.join(run_dir, "checkpoints", "latest.pt")
+
+
+def is_run_dir(path: str) -> bool:
+    return os.path.isfile(os.path.join(path, "config.yaml"))
+
+
+def check_new_run(cfg: TrainConfig, overwrite: bool) -> str:
+    """Resolve the run directory of a fresh run and refuse to clobber anything unless ``overwrite``.
+
+    Nothing is written here: the caller builds the trainer first (which checks the algorithm and
+    the environment), then calls :func:`init_run_dir`.
+    """
+    run_dir = cfg.run_dir or default_run_dir(cfg)
+    if os.path.exists(run_dir) and not os.path.isdir(run_dir):
+        raise EvosafeError(f"{run_dir} exists and is not a directory; choose another --run-dir")
+    if os.path.isdir(run_dir) and os.listdir(run_dir):
+        if not is_run_dir(run_dir):
+            raise EvosafeError(f"{run_dir} exists and is not an evosafe run directory; choose another --run-dir")
+        if not overwrite:
+            state = "a finished run" if _finished(run_dir) else "an unfinished run (continue it with --resume)"
+            raise EvosafeError(f"{run_dir} already holds {state}; pass --overwrite to replace it")
+    cfg.run_dir = run_dir
+    return run_dir
+
+
+def init_run_dir(cfg: TrainConfig) -> None:
+    """Clear the files of an earlier run (only those evosafe writes) and write ``config.yaml``."""
+    for name in RUN_FILES:
+        p = os.path.join(cfg.run_dir, name)
+        if os.path.isdir(p):
+            shutil.rmtree(p)
+        elif os.path.exists(p):
+            os.remove(p)
+    os.makedirs(cfg.run_dir, exist_ok=True)
+    ckpt.atomic_write_text(os.path.join(cfg.run_dir, "config.yaml"), dump_yaml(cfg))
+
+
+def _finished(run_dir: str) -> bool:
+    p = checkpoint_path(run_dir)
+    return os.path.exists(p) and bool(ckpt.load(p).get("finished", False))
+
+
+def load_run_config(run_dir: str) -> TrainConfig:
+    if not is_run_dir(run_dir):
+        raise EvosafeError(f"{run_dir} is not an evosafe run directory (no config.yaml)")
+    data = load_yaml(os.path.join(run_dir, "config.yaml"))
+    data["run_dir"] = run_dir
+    return make_config(data)
+
+
+class Trainer:
+    def __init__(self, cfg: TrainConfig):
+        self.cfg = cfg
+        torch.set_num_threads(cfg.torch_threads)
+        torch.manual_seed(cfg.seed)
+        np.random.seed(cfg.seed % (1 << 32))
+        self.env = make_env(cfg.env, num_envs=cfg.num_envs, seed=cfg.seed, **cfg.env_options)
+        obs_dim = self.env.single_observation_space.shape[0]
+        act_dim = self.env.single_action_space.shape[0]
+        self.agent = Agent(obs_dim, act_dim, cfg, cfg.num_envs)
+        self.algo = get_algo(cfg.algo)(self.agent, cfg)
+        self.buf = RolloutBuffer(cfg.rollout_length, cfg.num_envs, obs_dim, act_dim)
+        self.episodes = EpisodeLog(cfg.log_window)
+        self.epoch = 0
+        self.total_steps = 0
+        self.elapsed = 0.0
+        self.obs, _ = self.env.reset()
+        self.hooks = []  # called after every rollout step with (raw_obs, cost)
+
+    # -- checkpoints --------------------------------------------------------------------------
+    def state_dict(self, finished: bool = False) -> dict:
+        try:
+            env_state = ckpt.arrays_to_tensors(self.env.get_state())
+        except NotImplementedError:
+            env_state = None
+        return {
+            "format": "evosafe-checkpoint-1",
+            "config": self.cfg.to_dict(),
+            "epoch": self.epoch,
+            "total_steps": self.total_steps,
+            "elapsed": self.elapsed,
+            "finished": finished,
+            "agent": self.agent.state_dict(),
+            "algo": self.algo.state_dict(),
+            "episodes": self.episodes.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+            "obs": torch.from_numpy(self.obs.copy()),
+            "env": env_state,
+        }
+
+    def load_state_dict(self, s: dict) -> None:
+        self.epoch, self.total_steps, self.elapsed = s["epoch"], s["total_steps"], s["elapsed"]
+        self.agent.load_state_dict(s["agent"])
+        self.algo.load_state_dict(s["algo"])
+        self.episodes.load_state_dict(s["episodes"])
+        torch.set_rng_state(s["torch_rng"])
+        if s["env"] is not None:
+            self.env.set_state(ckpt.tensors_to_arrays(s["env"]))
+            self.obs = s["obs"].numpy().copy()
+        else:
+            warnings.warn(f"{self.cfg.env} cannot restore its episode state: resuming with fresh episodes")
+            self.obs, _ = self.env.reset(seed=self.cfg.seed + 1_000_003 * self.epoch)
+
+    def save(self, finished: bool = False) -> None:
+        ckpt.save(checkpoint_path(self.cfg.run_dir), self.state_dict(finished))
+
+    # -- the loop -----------------------------------------------------------------------------
+    def train(self, resume: bool = False, progress: bool = True) -> dict:
+        cfg = self.cfg
+        run_dir = cfg.run_dir
+        csv_log = CSVLog(os.path.join(run_dir, "progress.csv"))
+        if resume:
+            csv_log.truncate_after("Train/Epoch", self.epoch - 1)
+        tb = TensorBoard(os.path.join(run_dir, "tb"), purge_step=self.total_steps if resume else None) if cfg.tensorboard else None
+        bar = ProgressBar(cfg.epochs * cfg.steps_per_epoch, self.total_steps) if progress else None
+        row = {}
+        try:
+            while self.epoch < cfg.epochs:
+                row = self.run_epoch()
+                csv_log.write(row)
+                if tb:
+                    tb.write(row, self.total_steps)
+                if bar:
+                    bar.update(self.total_steps, row["Metrics/EpRet"], row["Metrics/EpCost"])
+                last = self.epoch == cfg.epochs
+                if last or self.epoch % cfg.checkpoint_every == 0:
+                    self.save(finished=last)
+        except NonFinite as e:
+            good = checkpoint_path(run_dir)
+            where = good if os.path.exists(good) else "none written yet"
+            raise TrainingStopped(f"training stopped in epoch {self.epoch}: {e}; last good checkpoint: {where}") from None
+        finally:
+            if bar:
+                bar.close()
+            if tb:
+                tb.close()
+            self.env.close()
+        return row
+
+    def run_epoch(self) -> dict:
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        frac = 1.0 - self.epoch / cfg.epochs if cfg.linear_lr_decay else 1.0
+        self.algo.set_lr_fraction(frac)
+        self.obs = collect(self.env, self.agent, self.buf, self.obs, self.episodes, self.hooks)
+        t1 = time.perf_counter()
+        self.total_steps += cfg.steps_per_epoch
+        data = self.buf.finish(cfg)
+        metrics = self.episodes.means()
+        row = {"Train/Epoch": self.epoch, "TotalEnvSteps": self.total_steps, **metrics}
+        row.update(self.algo.begin_epoch(metrics["Metrics/EpCost"]))
+        row.update(self.algo.update(data))
+        t2 = time.perf_counter()
+        self.epoch += 1
+        self.elapsed += t2 - t0
+        row.update({
+            "Train/LR": cfg.actor_lr * frac,
+            "Train/PolicyStd": float(self.agent.log_std.detach().exp().mean()),
+            "Value/reward": float(data["values_r"].mean()),
+            "Value/cost": float(data["values_c"].mean()),
+            "Value/Adv": float(data["adv_r"].mean()),
+            "Time/Rollout": t1 - t0,
+            "Time/Update": t2 - t1,
+            "Time/Epoch": t2 - t0,
+            "Time/Total": self.elapsed,
+            "Time/FPS": cfg.steps_per_epoch / (t2 - t0),
+        })
+        return row

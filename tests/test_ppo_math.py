@@ -1,0 +1,82 @@
+"""GAE, the clipped surrogate and the normalisers against numbers worked out by hand."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from evosafe.agent import ObsNormalizer, ReturnScaler, RunningMeanStd
+from evosafe.algos.ppo import clipped_surrogate
+from evosafe.rollout import gae
+
+
+def test_gae_with_termination_and_truncation_in_one_batch():
+    # env 0 terminates at t=1; env 1 is truncated at t=0 (bootstrap from V(final_obs) = 4.0)
+    rewards = torch.tensor([[1.0, 1.0], [2.0, 0.0], [3.0, 1.0]])
+    values = torch.tensor([[0.5, 2.0], [1.0, 1.0], [1.5, 0.0]])
+    next_values = torch.tensor([[1.0, 4.0], [9.0, 0.0], [2.0, 1.0]])  # 9.0: masked by termination
+    terminated = torch.tensor([[False, False], [True, False], [False, False]])
+    dones = torch.tensor([[False, True], [True, False], [False, False]])
+    adv, ret = gae(rewards, values, next_values, terminated, dones, gamma=0.5, lam=0.5)
+    # env 0: deltas 1.0, 1.0, 2.5 -> A2 = 2.5, A1 = 1.0 (episode ends), A0 = 1.0 + 0.25 * 1.0
+    # env 1: deltas 1 + 0.5*4 - 2 = 1.0, -1.0, 1.5 -> A2 = 1.5, A1 = -1 + 0.25*1.5, A0 = 1.0 (cut)
+    expected = torch.tensor([[1.25, 1.0], [1.0, -0.625], [2.5, 1.5]])
+    assert torch.allclose(adv, expected)
+    assert torch.allclose(ret, expected + values)
+
+
+def test_gae_lambda_one_is_discounted_return_minus_value():
+    r = torch.tensor([[1.0], [2.0], [3.0]])
+    v = torch.tensor([[0.3], [0.2], [0.1]])
+    nv = torch.tensor([[0.2], [0.1], [0.0]])
+    z = torch.zeros(3, 1, dtype=torch.bool)
+    adv, ret = gae(r, v, nv, z, z, gamma=0.9, lam=1.0)
+    assert ret[0, 0].item() == pytest.approx(1 + 0.9 * 2 + 0.81 * 3)
+
+
+def test_clipped_surrogate_hand_values():
+    logp_old = torch.zeros(3)
+    logp = torch.log(torch.tensor([1.5, 0.5, 1.1]))
+    adv = torch.tensor([1.0, -1.0, 2.0])
+    loss, ratio = clipped_surrogate(logp, logp_old, adv, clip=0.2)
+    # min(1.5, 1.2) = 1.2; min(-0.5, -0.8) = -0.8; min(2.2, 2.2) = 2.2
+    assert loss.item() == pytest.approx(-(1.2 - 0.8 + 2.2) / 3)
+    assert torch.allclose(ratio, torch.tensor([1.5, 0.5, 1.1]))
+
+
+def test_running_mean_std_matches_whole_batch_statistics():
+    rng = np.random.default_rng(0)
+    chunks = [rng.normal(3.0, 2.0, (n, 4)) for n in (5, 50, 17)]
+    rms = RunningMeanStd(4, epsilon=1e-12)
+    for c in chunks:
+        rms.update(torch.from_numpy(c))
+    allx = np.concatenate(chunks)
+    assert np.allclose(rms.mean.numpy(), allx.mean(0), atol=1e-9)
+    assert np.allclose(rms.var.numpy(), allx.var(0), atol=1e-9)
+    assert rms.count.item() == pytest.approx(72)
+
+
+def test_obs_normalizer_standardises_and_clips():
+    norm = ObsNormalizer(2, clip=10.0, enabled=True)
+    norm.mean.copy_(torch.tensor([1.0, -2.0], dtype=torch.float64))
+    norm.var.copy_(torch.tensor([4.0, 0.01], dtype=torch.float64))
+    out = norm(torch.tensor([[3.0, -1.5]]))
+    assert out[0, 0].item() == pytest.approx(1.0, rel=1e-6)  # (3 - 1) / 2
+    assert out[0, 1].item() == pytest.approx(5.0, rel=1e-6)  # (-1.5 + 2) / 0.1
+    assert norm(torch.tensor([[3.0, 5.0]]))[0, 1].item() == 10.0  # 70 clipped at +10
+    assert norm(torch.tensor([[3.0, -9.0]]))[0, 1].item() == -10.0
+    off = ObsNormalizer(2, clip=10.0, enabled=False)
+    assert torch.equal(off(torch.tensor([[3.0, 5.0]])), torch.tensor([[3.0, 5.0]]))
+
+
+def test_return_scaler_divides_by_running_std_of_discounted_return():
+    sc = ReturnScaler(1, gamma=0.5, enabled=True)
+    sc.rms.count.fill_(1e-12)
+    sc.rms.var.fill_(0.0)
+    outs = [sc(np.array([1.0]), np.array([False]))[0] for _ in range(3)]
+    rets = [1.0, 1.5, 1.75]
+    for k in range(1, 3):  # after k+1 updates the std is that of rets[:k+1]
+        assert outs[k] == pytest.approx(1.0 / math.sqrt(np.var(rets[: k + 1]) + 1e-8), rel=1e-6)
+    sc(np.array([1.0]), np.array([True]))  # the discounted return restarts after an episode ends
+    assert sc.ret.item() == 0.0
