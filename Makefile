@@ -17,7 +17,9 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py --quick
-	$(BIN)/evosafe preview TurtleBot3Nav-v0 --policy goal-seeking --seed 0 --steps 300 --out demo-out/turtlebot3.gif
+	$(BIN)/evosafe train --algo ppo --env TurtleBot3Nav-v0 --seed 0 --steps 300000 --run-dir demo-out/ppo --overwrite
+	$(BIN)/evosafe eval demo-out/ppo --episodes 16
+	$(BIN)/evosafe render demo-out/ppo --out demo-out/ppo-episode.gif
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

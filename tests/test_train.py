@@ -52,7 +52,7 @@ def test_rollout_bootstraps_truncation_from_final_obs():
     agent = Agent(29, 2, cfg)
     buf = RolloutBuffer(5, 2, 29, 2)
     obs, _ = env.reset()
-    last = collect(env, agent, buf, obs, EpisodeLog(10))
+    last = collect(env, agent, buf, obs, EpisodeLog(10), np.random.default_rng(0))
     assert buf.dones[:, 0].tolist() == [False, True, False, True, False]
     assert not buf.terminated.any()
     with torch.no_grad():
@@ -62,6 +62,10 @@ def test_rollout_bootstraps_truncation_from_final_obs():
     assert torch.allclose(buf.next_values_r[0], buf.values_r[1])  # inside an episode: next value
     assert torch.allclose(buf.next_values_r[4], v_last)  # end of rollout: bootstrap
     assert not torch.allclose(buf.next_values_r[1], buf.values_r[2])  # not the reset state's value
+    # the batched log-probs are those of the stored actions under the rollout policy
+    ref = torch.distributions.Normal(agent.actor(torch.from_numpy(buf.obs)), agent.log_std.exp())
+    assert torch.allclose(buf.logp, ref.log_prob(torch.from_numpy(buf.actions)).sum(-1), atol=1e-5)
+    assert np.allclose(agent.numpy_actor()(buf.obs[0]), agent.actor(torch.from_numpy(buf.obs[0])).detach().numpy(), atol=1e-6)
 
 
 def test_ppo_beats_random_policy_on_turtlebot3(tmp_path):

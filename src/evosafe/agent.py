@@ -32,7 +32,12 @@ def mlp(sizes, activation: str, out_gain: float) -> nn.Sequential:
 
 
 class RunningMeanStd(nn.Module):
-    """Running mean and variance (Chan et al.'s parallel update), as buffers."""
+    """Running mean and variance (Chan et al.'s parallel update), kept in float64 buffers.
+
+    Updates run in NumPy on views of the buffers (the rollout calls this once per step, where
+    torch's per-op overhead would dominate); the buffers stay the single source of truth that
+    ``state_dict`` saves.
+    """
 
     def __init__(self, shape, epsilon: float = 1e-4):
         super().__init__()
@@ -40,20 +45,20 @@ class RunningMeanStd(nn.Module):
         self.register_buffer("var", torch.ones(shape, dtype=torch.float64))
         self.register_buffer("count", torch.tensor(epsilon, dtype=torch.float64))
 
-    @torch.no_grad()
-    def update(self, x: torch.Tensor) -> None:
-        x = x.to(torch.float64).reshape(-1, *self.mean.shape)
+    def update(self, x) -> None:
+        mean, var, count = self.mean.numpy(), self.var.numpy(), self.count.numpy()
+        x = np.asarray(x, dtype=np.float64).reshape(-1, *mean.shape)
         n = x.shape[0]
         if n == 0:
             return
-        b_mean = x.mean(0)
-        b_var = x.var(0, unbiased=False)
-        delta = b_mean - self.mean
-        tot = self.count + n
-        self.mean += delta * n / tot
-        m2 = self.var * self.count + b_var * n + delta**2 * self.count * n / tot
-        self.var.copy_(m2 / tot)
-        self.count.copy_(tot)
+        b_mean = x.sum(0) / n
+        b_var = ((x - b_mean) ** 2).sum(0) / n
+        delta = b_mean - mean
+        tot = count + n
+        m2 = var * count + b_var * n + delta**2 * (count * n / tot)
+        mean += delta * (n / tot)
+        var[...] = m2 / tot
+        count[...] = tot
 
     def std(self) -> torch.Tensor:
         return torch.sqrt(self.var + 1e-8)
@@ -72,6 +77,13 @@ class ObsNormalizer(RunningMeanStd):
             return obs
         return torch.clamp((obs - self.mean.float()) / self.std().float(), -self.clip, self.clip)
 
+    def normalize_np(self, obs: np.ndarray) -> np.ndarray:
+        """The same map in NumPy, float32 (the rollout's fast path)."""
+        if not self.enabled:
+            return np.asarray(obs, dtype=np.float32)
+        z = ((obs - self.mean.numpy()) / np.sqrt(self.var.numpy() + 1e-8)).astype(np.float32)
+        return np.minimum(np.maximum(z, -self.clip, out=z), self.clip, out=z)  # np.clip is slow on small arrays
+
 
 class ReturnScaler(nn.Module):
     """Scales a per-step signal by the running std of its discounted sum (reward scaling)."""
@@ -83,14 +95,16 @@ class ReturnScaler(nn.Module):
         self.rms = RunningMeanStd(())
         self.register_buffer("ret", torch.zeros(num_envs, dtype=torch.float64))
 
-    @torch.no_grad()
     def __call__(self, x: np.ndarray, done: np.ndarray) -> np.ndarray:
         if not self.enabled:
             return x
-        ret = self.ret * self.gamma + torch.from_numpy(x)
+        ret = self.ret.numpy()
+        ret *= self.gamma
+        ret += x
         self.rms.update(ret)
-        self.ret.copy_(ret * torch.from_numpy(~done))
-        return x / float(self.rms.std())
+        out = x / float(np.sqrt(self.rms.var.numpy() + 1e-8))
+        ret[done] = 0.0
+        return out
 
 
 class Agent(nn.Module):
@@ -110,8 +124,29 @@ class Agent(nn.Module):
     def actor_parameters(self):
         return list(self.actor.parameters()) + [self.log_std]
 
-    def distribution(self, obs_n: torch.Tensor) -> torch.distributions.Normal:
-        return torch.distributions.Normal(self.actor(obs_n), self.log_std.exp(), validate_args=False)
+    def log_prob(self, obs_n: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """``log pi(a|s)`` summed over action dimensions (the Gaussian density written out)."""
+        z = (actions - self.actor(obs_n)) * torch.exp(-self.log_std)
+        return (-0.5 * z**2 - self.log_std).sum(-1) - 0.5 * math.log(2 * math.pi) * actions.shape[-1]
+
+    def entropy(self) -> torch.Tensor:
+        """Entropy of the (state-independent) Gaussian, summed over action dimensions."""
+        return (0.5 + 0.5 * math.log(2 * math.pi) + self.log_std).sum()
+
+    def numpy_actor(self):
+        """A snapshot of ``f_theta`` as NumPy arrays, for stepping envs while the weights are fixed."""
+        layers = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
+                  for m in self.actor if isinstance(m, nn.Linear)]
+        act = np.tanh if isinstance(self.actor[1], nn.Tanh) else (lambda v: np.maximum(v, 0.0))
+
+        def f(x: np.ndarray) -> np.ndarray:
+            for i, (w, b) in enumerate(layers):
+                x = x @ w + b
+                if i < len(layers) - 1:
+                    x = act(x)
+            return x
+
+        return f
 
     def values(self, obs_n: torch.Tensor):
         return self.reward_critic(obs_n).squeeze(-1), self.cost_critic(obs_n).squeeze(-1)

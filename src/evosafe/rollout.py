@@ -37,30 +37,48 @@ def gae(rewards, values, next_values, terminated, dones, gamma: float, lam: floa
 
 
 class RolloutBuffer:
-    """``(T, N)`` storage of one epoch's experience, filled by :func:`collect`."""
+    """``(T, N)`` storage of one epoch's experience, filled by :func:`collect`.
+
+    Stepping fills NumPy arrays; log-probabilities and critic values are computed afterwards in
+    one batched forward pass each (the weights do not change during a rollout), so the per-step
+    cost is one small NumPy forward of the action mean.
+    """
 
     def __init__(self, T: int, N: int, obs_dim: int, act_dim: int):
         self.T, self.N = T, N
-        z = lambda *s: torch.zeros(T, N, *s)  # noqa: E731
-        self.obs = z(obs_dim)
-        self.actions = z(act_dim)
-        self.logp = z()
-        self.rewards = z()
-        self.costs = z()
-        self.values_r = z()
-        self.values_c = z()
-        self.next_values_r = z()
-        self.next_values_c = z()
-        self.terminated = torch.zeros(T, N, dtype=torch.bool)
-        self.dones = torch.zeros(T, N, dtype=torch.bool)
+        self.obs = np.zeros((T, N, obs_dim), np.float32)
+        self.actions = np.zeros((T, N, act_dim), np.float32)
+        self.rewards = np.zeros((T, N), np.float32)
+        self.costs = np.zeros((T, N), np.float32)
+        self.terminated = np.zeros((T, N), bool)
+        self.dones = np.zeros((T, N), bool)
+        self.truncations = []  # (t, env indices, normalised final observations)
+
+    @torch.no_grad()
+    def evaluate(self, agent, last_obs_n: np.ndarray) -> None:
+        """Log-probs and values of the whole rollout; next-state values with truncation bootstrap."""
+        T, N = self.T, self.N
+        obs = torch.from_numpy(self.obs.reshape(T * N, -1))
+        self.logp = agent.log_prob(obs, torch.from_numpy(self.actions.reshape(T * N, -1))).reshape(T, N)
+        v_r, v_c = agent.values(obs)
+        self.values_r, self.values_c = v_r.reshape(T, N), v_c.reshape(T, N)
+        last_r, last_c = agent.values(torch.from_numpy(last_obs_n))
+        # inside an episode the next value is the next step's; past the last step, bootstrap
+        self.next_values_r = torch.cat([self.values_r[1:], last_r[None]])
+        self.next_values_c = torch.cat([self.values_c[1:], last_c[None]])
+        for t, idx, final_n in self.truncations:  # the state the time limit cut, not the reset state
+            fr, fc = agent.values(torch.from_numpy(final_n))
+            self.next_values_r[t, idx] = fr
+            self.next_values_c[t, idx] = fc
 
     def finish(self, cfg) -> dict:
         """Advantages and critic targets for reward and cost; flattened to ``T * N`` samples."""
-        adv_r, ret_r = gae(self.rewards, self.values_r, self.next_values_r, self.terminated, self.dones,
+        term, dones = torch.from_numpy(self.terminated), torch.from_numpy(self.dones)
+        adv_r, ret_r = gae(torch.from_numpy(self.rewards), self.values_r, self.next_values_r, term, dones,
                            cfg.gamma, cfg.lam)
-        adv_c, ret_c = gae(self.costs, self.values_c, self.next_values_c, self.terminated, self.dones,
+        adv_c, ret_c = gae(torch.from_numpy(self.costs), self.values_c, self.next_values_c, term, dones,
                            cfg.cost_gamma, cfg.lam_c)
-        flat = lambda x: x.reshape(self.T * self.N, *x.shape[2:])  # noqa: E731
+        flat = lambda x: torch.as_tensor(x).reshape(self.T * self.N, *x.shape[2:])  # noqa: E731
         return {
             "obs": flat(self.obs), "actions": flat(self.actions), "logp": flat(self.logp),
             "adv_r": flat(adv_r), "adv_c": flat(adv_c), "ret_r": flat(ret_r), "ret_c": flat(ret_c),
@@ -99,21 +117,24 @@ class NonFinite(RuntimeError):
     """Raised when observations, rewards or losses stop being finite numbers."""
 
 
-@torch.inference_mode()
-def collect(env, agent, buf: RolloutBuffer, obs: np.ndarray, episodes: EpisodeLog, hooks=()):
+def collect(env, agent, buf: RolloutBuffer, obs: np.ndarray, episodes: EpisodeLog, rng: np.random.Generator,
+            hooks=()):
     """Run ``buf.T`` batched steps from ``obs``; return the observation to continue from.
 
-    ``hooks`` are called as ``hook(raw_obs, cost)`` after every step with the raw observations at
-    which the step's cost was incurred (the evolutionary step's cost buffer listens here).
+    Actions are ``f_theta(norm(s)) + std * eps`` with ``eps`` from ``rng`` (a NumPy generator the
+    trainer checkpoints). ``hooks`` are called as ``hook(raw_obs, cost)`` after every step with
+    the raw observations at which the step's cost was incurred (the evolutionary step's cost
+    buffer listens here).
     """
+    f = agent.numpy_actor()
+    std = agent.log_std.detach().exp().numpy()
+    norm = agent.obs_norm
+    buf.truncations = []
     for t in range(buf.T):
-        raw = torch.from_numpy(obs)
-        agent.obs_norm.update(raw)
-        x = agent.obs_norm(raw)
-        dist = agent.distribution(x)
-        action = dist.sample()
-        v_r, v_c = agent.values(x)
-        next_obs, reward, cost, terminated, truncated, info = env.step(action.numpy())
+        norm.update(obs)
+        x = norm.normalize_np(obs)
+        action = (f(x) + std * rng.standard_normal((buf.N, std.shape[0]))).astype(np.float32)
+        next_obs, reward, cost, terminated, truncated, info = env.step(action)
         if not (np.isfinite(next_obs).all() and np.isfinite(reward).all() and np.isfinite(cost).all()):
             raise NonFinite("the environment returned NaN or infinite observations, rewards or costs")
         for hook in hooks:
@@ -121,25 +142,14 @@ def collect(env, agent, buf: RolloutBuffer, obs: np.ndarray, episodes: EpisodeLo
         done = terminated | truncated
         buf.obs[t] = x
         buf.actions[t] = action
-        buf.logp[t] = dist.log_prob(action).sum(-1)
-        buf.values_r[t] = v_r
-        buf.values_c[t] = v_c
-        buf.rewards[t] = torch.from_numpy(agent.reward_scaler(reward, done)).float()
-        buf.costs[t] = torch.from_numpy(agent.cost_scaler(cost, done)).float()
-        buf.terminated[t] = torch.from_numpy(terminated)
-        buf.dones[t] = torch.from_numpy(done)
-        if truncated.any():  # bootstrap from the state the time limit cut, not from the reset state
-            idx = torch.from_numpy(np.nonzero(truncated)[0])
-            fx = agent.obs_norm(torch.from_numpy(info["final_obs"][idx.numpy()]))
-            fr, fc = agent.values(fx)
-            buf.next_values_r[t, idx] = fr
-            buf.next_values_c[t, idx] = fc
+        buf.rewards[t] = agent.reward_scaler(reward, done)
+        buf.costs[t] = agent.cost_scaler(cost, done)
+        buf.terminated[t] = terminated
+        buf.dones[t] = done
+        if truncated.any():
+            idx = np.nonzero(truncated)[0]
+            buf.truncations.append((t, torch.from_numpy(idx), norm.normalize_np(info["final_obs"][idx])))
         episodes.add(info, done)
         obs = next_obs
-    # inside episodes, next value = value of the next step's state; past the last step, bootstrap
-    x = agent.obs_norm(torch.from_numpy(obs))
-    last_r, last_c = agent.values(x)
-    for nv, v, last in ((buf.next_values_r, buf.values_r, last_r), (buf.next_values_c, buf.values_c, last_c)):
-        cont = torch.cat([v[1:], last[None]])
-        nv.copy_(torch.where(buf.dones & ~buf.terminated, nv, cont))
+    buf.evaluate(agent, norm.normalize_np(obs))
     return obs

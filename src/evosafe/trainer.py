@@ -107,6 +107,7 @@ class Trainer:
         self.total_steps = 0
         self.elapsed = 0.0
         self.obs, _ = self.env.reset()
+        self.rng = np.random.default_rng(cfg.seed)  # exploration noise of the rollouts
         self.hooks = []  # called after every rollout step with (raw_obs, cost)
 
     # -- checkpoints --------------------------------------------------------------------------
@@ -126,6 +127,7 @@ class Trainer:
             "algo": self.algo.state_dict(),
             "episodes": self.episodes.state_dict(),
             "torch_rng": torch.get_rng_state(),
+            "numpy_rng": self.rng.bit_generator.state,
             "obs": torch.from_numpy(self.obs.copy()),
             "env": env_state,
         }
@@ -136,6 +138,7 @@ class Trainer:
         self.algo.load_state_dict(s["algo"])
         self.episodes.load_state_dict(s["episodes"])
         torch.set_rng_state(s["torch_rng"])
+        self.rng.bit_generator.state = s["numpy_rng"]
         if s["env"] is not None:
             self.env.set_state(ckpt.tensors_to_arrays(s["env"]))
             self.obs = s["obs"].numpy().copy()
@@ -184,7 +187,7 @@ class Trainer:
         t0 = time.perf_counter()
         frac = 1.0 - self.epoch / cfg.epochs if cfg.linear_lr_decay else 1.0
         self.algo.set_lr_fraction(frac)
-        self.obs = collect(self.env, self.agent, self.buf, self.obs, self.episodes, self.hooks)
+        self.obs = collect(self.env, self.agent, self.buf, self.obs, self.episodes, self.rng, self.hooks)
         t1 = time.perf_counter()
         self.total_steps += cfg.steps_per_epoch
         data = self.buf.finish(cfg)

@@ -39,9 +39,14 @@ class PPO:
 
     def __init__(self, agent, cfg):
         self.agent, self.cfg = agent, cfg
-        self.actor_opt = torch.optim.Adam(agent.actor_parameters(), lr=cfg.actor_lr, eps=1e-5)
-        critics = list(agent.reward_critic.parameters()) + list(agent.cost_critic.parameters())
-        self.critic_opt = torch.optim.Adam(critics, lr=cfg.critic_lr, eps=1e-5)
+        self.actor_params = agent.actor_parameters()
+        self.critic_params = list(agent.reward_critic.parameters()) + list(agent.cost_critic.parameters())
+        # One fused Adam with a group per network (the groups are disjoint, so this is exactly two
+        # Adams): one kernel and one Python call per step instead of a loop over parameters.
+        self.opt = torch.optim.Adam(
+            [{"params": self.actor_params, "lr": cfg.actor_lr}, {"params": self.critic_params, "lr": cfg.critic_lr}],
+            eps=1e-5, fused=True,
+        )
         self.generator = torch.Generator().manual_seed(cfg.seed + 1)  # minibatch shuffling
 
     # -- what subclasses change ---------------------------------------------------------------
@@ -55,9 +60,8 @@ class PPO:
 
     # -- shared machinery ---------------------------------------------------------------------
     def set_lr_fraction(self, frac: float) -> None:
-        for opt, lr in ((self.actor_opt, self.cfg.actor_lr), (self.critic_opt, self.cfg.critic_lr)):
-            for g in opt.param_groups:
-                g["lr"] = lr * frac
+        self.opt.param_groups[0]["lr"] = self.cfg.actor_lr * frac
+        self.opt.param_groups[1]["lr"] = self.cfg.critic_lr * frac
 
     def minibatches(self, n: int):
         perm = torch.randperm(n, generator=self.generator)
@@ -65,79 +69,80 @@ class PPO:
         for i in range(0, n - bs + 1, bs):
             yield perm[i : i + bs]
 
-    def critic_step(self, data, idx) -> tuple[float, float]:
-        a, cfg = self.agent, self.cfg
-        v_r, v_c = a.values(data["obs"][idx])
+    def critic_loss(self, data, idx):
+        """Mean squared error of both critics against their GAE targets."""
+        v_r, v_c = self.agent.values(data["obs"][idx])
         loss_r = ((v_r - data["ret_r"][idx]) ** 2).mean()
         loss_c = ((v_c - data["ret_c"][idx]) ** 2).mean()
-        loss = loss_r + loss_c
-        if cfg.critic_norm_coef > 0:
-            loss = loss + cfg.critic_norm_coef * sum((p**2).sum() for p in self.critic_opt.param_groups[0]["params"])
-        if not torch.isfinite(loss):
-            raise NonFinite("a critic loss became NaN or infinite")
-        self.critic_opt.zero_grad(set_to_none=True)
-        loss.backward()
-        if cfg.max_grad_norm > 0:
-            nn.utils.clip_grad_norm_(self.critic_opt.param_groups[0]["params"], cfg.max_grad_norm)
-        self.critic_opt.step()
-        return loss_r.item(), loss_c.item()
+        return loss_r + loss_c, loss_r, loss_c
 
-    def actor_step(self, data, idx) -> tuple[float, float]:
-        a, cfg = self.agent, self.cfg
+    def actor_loss(self, data, idx):
+        """Clipped surrogate on :meth:`policy_advantage`, minus the entropy bonus."""
+        cfg = self.cfg
         adv_r, adv_c = data["adv_r"][idx], data["adv_c"][idx]
         if cfg.adv_norm:
             adv_r, adv_c = standardize(adv_r), standardize(adv_c)
-        dist = a.distribution(data["obs"][idx])
-        logp = dist.log_prob(data["actions"][idx]).sum(-1)
+        logp = self.agent.log_prob(data["obs"][idx], data["actions"][idx])
         loss, _ = clipped_surrogate(logp, data["logp"][idx], self.policy_advantage(adv_r, adv_c), cfg.clip)
-        entropy = dist.entropy().sum(-1).mean()
-        loss = loss - cfg.entropy_coef * entropy
+        entropy = self.agent.entropy()
+        return loss - cfg.entropy_coef * entropy, entropy
+
+    def step(self, loss, actor: bool, critic: bool) -> None:
+        """One Adam step on ``loss`` for the chosen networks: critic L2 penalty, per-network clip."""
+        cfg = self.cfg
         if not torch.isfinite(loss):
-            raise NonFinite("the policy loss became NaN or infinite")
-        self.actor_opt.zero_grad(set_to_none=True)
+            raise NonFinite("a loss became NaN or infinite")
+        self.opt.zero_grad(set_to_none=True)
         loss.backward()
+        if critic and cfg.critic_norm_coef > 0:  # gradient of critic_norm_coef * sum(w^2), in one op
+            torch._foreach_add_([p.grad for p in self.critic_params], self.critic_params, alpha=2 * cfg.critic_norm_coef)
         if cfg.max_grad_norm > 0:
-            nn.utils.clip_grad_norm_(self.agent.actor_parameters(), cfg.max_grad_norm)
-        self.actor_opt.step()
-        return loss.item(), entropy.item()
+            for on, params in ((actor, self.actor_params), (critic, self.critic_params)):
+                if on:
+                    nn.utils.clip_grad_norm_(params, cfg.max_grad_norm, foreach=True)
+        self.opt.step()
+
+    def critic_step(self, data, idx) -> tuple[float, float]:
+        loss, lr, lc = self.critic_loss(data, idx)
+        self.step(loss, actor=False, critic=True)
+        return lr.item(), lc.item()
 
     @torch.no_grad()
     def kl_to_rollout_policy(self, data) -> float:
         """Mean KL(pi_old || pi) estimated from the stored log-probs (Schulman's k3 estimator)."""
-        logp = self.agent.distribution(data["obs"]).log_prob(data["actions"]).sum(-1)
+        logp = self.agent.log_prob(data["obs"], data["actions"])
         log_ratio = logp - data["logp"]
         return float((torch.exp(log_ratio) - 1 - log_ratio).mean())
 
-    def update_critics(self, data, idx, logs) -> None:
-        lr, lc = self.critic_step(data, idx)
-        logs["Loss/Loss_reward_critic"].append(lr)
-        logs["Loss/Loss_cost_critic"].append(lc)
-
     def update(self, data: dict) -> dict:
-        """``update_iters`` passes over minibatches: critics and policy, with the KL early stop."""
+        """``update_iters`` passes over minibatches: critics and policy, with the KL early stop.
+
+        The actor's and the critics' losses share one backward pass per minibatch; they touch
+        disjoint parameters, so this equals a critic step followed by an actor step.
+        """
         cfg = self.cfg
         n = data["obs"].shape[0]
-        logs = {"Loss/Loss_pi": [], "Loss/Loss_reward_critic": [], "Loss/Loss_cost_critic": [], "Train/Entropy": []}
+        sums = torch.zeros(4)
+        count = 0
         kl, stop_iter = 0.0, cfg.update_iters
         for it in range(cfg.update_iters):
             for idx in self.minibatches(n):
-                self.update_critics(data, idx, logs)
-                lp, ent = self.actor_step(data, idx)
-                logs["Loss/Loss_pi"].append(lp)
-                logs["Train/Entropy"].append(ent)
+                closs, lr, lc = self.critic_loss(data, idx)
+                aloss, ent = self.actor_loss(data, idx)
+                self.step(closs + aloss, actor=True, critic=True)
+                sums += torch.stack([aloss.detach(), lr.detach(), lc.detach(), ent.detach()])
+                count += 1
             kl = self.kl_to_rollout_policy(data)
             if cfg.kl_early_stop and kl > cfg.target_kl:
                 stop_iter = it + 1
                 break
-        out = {k: sum(v) / len(v) for k, v in logs.items()}
-        out.update({"Train/KL": kl, "Train/StopIter": stop_iter})
-        return out
+        means = (sums / max(count, 1)).tolist()
+        return {"Loss/Loss_pi": means[0], "Loss/Loss_reward_critic": means[1], "Loss/Loss_cost_critic": means[2],
+                "Train/Entropy": means[3], "Train/KL": kl, "Train/StopIter": stop_iter}
 
     def state_dict(self) -> dict:
-        return {"actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-                "generator": self.generator.get_state()}
+        return {"opt": self.opt.state_dict(), "generator": self.generator.get_state()}
 
     def load_state_dict(self, s: dict) -> None:
-        self.actor_opt.load_state_dict(s["actor_opt"])
-        self.critic_opt.load_state_dict(s["critic_opt"])
+        self.opt.load_state_dict(s["opt"])
         self.generator.set_state(s["generator"])

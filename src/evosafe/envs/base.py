@@ -80,7 +80,7 @@ class VecEnv:
             )
         if not np.isfinite(a).all():
             raise EvosafeError(f"{self.env_id}: actions contain NaN or infinite values")
-        return np.clip(a, self.single_action_space.low, self.single_action_space.high)
+        return np.minimum(np.maximum(a, self.single_action_space.low), self.single_action_space.high)
 
     def _tally(self, reward, cost, done) -> dict:
         """Add this step to the running episode totals; report and clear those that ended."""

@@ -297,7 +297,7 @@ class TurtleBot3Sim:
                           self.cyl, self.box, self.ranges)
         if out is None:
             out = np.empty((self.n, self.obs_dim), dtype=np.float32)
-        lidar = np.clip(self.ranges, c.lidar_min, c.lidar_max) * (1.0 / c.lidar_max)
+        lidar = np.minimum(np.maximum(self.ranges, c.lidar_min), c.lidar_max) * (1.0 / c.lidar_max)
         if c.lidar_noise > 0:
             u = streams.uniform(self.keys, _NOISE, self.episode * (1 << 24) + self.t, 2 * c.n_beams)
             g = np.sqrt(-2 * np.log1p(-u[:, : c.n_beams])) * np.cos(2 * np.pi * u[:, c.n_beams :])

@@ -1,0 +1,58 @@
+"""Whole-loop training throughput of `evosafe train --algo ppo` (rollout + update + logging).
+
+Each row runs the CLI in a fresh process and reads its progress.csv: env-steps/s is
+TotalEnvSteps / Time/Total over the whole run (interpreter start-up excluded). Settings:
+
+* TurtleBot3Nav-v0 with its preset (32 envs, 8192 steps per epoch, minibatch 1024, 10 passes),
+  64x64 networks;
+* SafetyPointGoal1-v0 with OmniSafe's reference settings: 1 env, 2000 steps per epoch,
+  40 update passes, minibatch 64 (OmniSafe 0.5.0 measured 104 env-steps/s here).
+
+    python benchmarks/train_throughput.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import subprocess
+import sys
+import tempfile
+
+ROWS = [
+    ("TurtleBot3Nav-v0, preset (32 envs, 8192/epoch, mb 1024, 10 passes)",
+     ["--env", "TurtleBot3Nav-v0"], 8192 * 12, 10_000),
+    ("SafetyPointGoal1-v0, 1 env, 2000/epoch, 40 passes, mb 64",
+     ["--env", "SafetyPointGoal1-v0", "--num-envs", "1", "--steps-per-epoch", "2000", "--update-iters", "40",
+      "--batch-size", "64"], 2000 * 5, 500),
+]
+
+
+def run(args, steps, tmp):
+    run_dir = os.path.join(tmp, str(abs(hash(tuple(args)))))
+    cmd = [sys.executable, "-m", "evosafe.cli", "train", "--algo", "ppo", *args, "--steps", str(steps),
+           "--run-dir", run_dir, "--no-progress", "--overwrite"]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    rows = list(csv.DictReader(open(os.path.join(run_dir, "progress.csv"))))
+    total = float(rows[-1]["Time/Total"])
+    stop = sum(float(r["Train/StopIter"]) for r in rows) / len(rows)
+    return int(rows[-1]["TotalEnvSteps"]) / total, stop
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter runs")
+    args = ap.parse_args()
+    print(f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}")
+    print()
+    print("| run | env-steps/s | mean update passes | target | met |")
+    print("|---|---:|---:|---:|:-:|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, flags, steps, target in ROWS:
+            sps, stop = run(flags, steps // 2 if args.quick else steps, tmp)
+            print(f"| {name} | {sps:,.0f} | {stop:.1f} | {target:,} | {'yes' if sps >= target else 'NO'} |")
+
+
+if __name__ == "__main__":
+    main()
