@@ -66,6 +66,8 @@ def test_obs_normalizer_standardises_and_clips():
     assert out[0, 1].item() == pytest.approx(5.0, rel=1e-6)  # (-1.5 + 2) / 0.1
     assert norm(torch.tensor([[3.0, 5.0]]))[0, 1].item() == 10.0  # 70 clipped at +10
     assert norm(torch.tensor([[3.0, -9.0]]))[0, 1].item() == -10.0
+    x = np.random.default_rng(0).normal(0, 3, (50, 2)).astype(np.float32)
+    assert np.array_equal(norm.normalize_np(x), norm(torch.from_numpy(x)).numpy())  # the two paths agree bit for bit
     off = ObsNormalizer(2, clip=10.0, enabled=False)
     assert torch.equal(off(torch.tensor([[3.0, 5.0]])), torch.tensor([[3.0, 5.0]]))
 

@@ -81,7 +81,10 @@ class ObsNormalizer(RunningMeanStd):
         """The same map in NumPy, float32 (the rollout's fast path)."""
         if not self.enabled:
             return np.asarray(obs, dtype=np.float32)
-        z = ((obs - self.mean.numpy()) / np.sqrt(self.var.numpy() + 1e-8)).astype(np.float32)
+        # float32 arithmetic, as in forward(), so both give bit-identical results
+        mean = self.mean.numpy().astype(np.float32)
+        std = np.sqrt(self.var.numpy() + 1e-8).astype(np.float32)
+        z = (np.asarray(obs, dtype=np.float32) - mean) / std
         return np.minimum(np.maximum(z, -self.clip, out=z), self.clip, out=z)  # np.clip is slow on small arrays
 
 

@@ -238,7 +238,7 @@ def cmd_train(args) -> int:
         state = ckpt.load(path)
         trainer = Trainer(cfg)
         trainer.load_state_dict(state)
-        if trainer.epoch >= cfg.epochs:
+        if trainer.finished():
             print(f"{args.resume}: already finished ({trainer.epoch} epochs); nothing to do")
             return 0
         if "steps" in flags:
@@ -254,7 +254,8 @@ def cmd_train(args) -> int:
         trainer = Trainer(cfg)  # checks the algorithm and the environment before anything is written
         init_run_dir(cfg)
         resume = False
-    print(f"training {cfg.algo} on {cfg.env}, seed {cfg.seed}: {cfg.epochs} epochs of {cfg.steps_per_epoch} steps -> {cfg.run_dir}")
+    evo = f", evolve={cfg.evolve} every {cfg.evo_every} epochs" if cfg.evolve != "none" else ""
+    print(f"training {cfg.algo} on {cfg.env}, seed {cfg.seed}: {cfg.steps} steps, epochs of {cfg.steps_per_epoch}{evo} -> {cfg.run_dir}")
     try:
         row = trainer.train(resume=resume, progress=not args.no_progress)
     except TrainingStopped as e:

@@ -62,6 +62,19 @@ class TrainConfig:
     init_std: float = _f(0.5, "initial std of the Gaussian policy (state-independent log-std)")
     # -- constraint (used by the constrained algorithms; PPO only reports it) -----------------
     cost_limit: float = _f(25.0, "episodic cost limit d")
+    # -- the evolutionary step (SM-PPO; any algorithm with --evolve) ------------------------
+    evolve: str = _f("none", "mutation operator of the evolutionary step: none, safety (SM-PPO), safe-abs (SM-G-ABS), "
+                     "gaussian; --algo sm-ppo means ppo with safety")
+    population: int = _f(10, "mutated individuals per generation (the agent's copy is evaluated beside them)")
+    mut_std: float = _f(0.001, "std of the Gaussian draw G per weight (safety: delta = G / lambda)")
+    lambda_max: float = _f(0.01, "sensitivities <= lambda_max are replaced by lambda_max (caps 1/lambda)")
+    sens_batch: int = _f(256, "states per sensitivity batch (sampled from the cost buffer)")
+    eval_episodes: int = _f(5, "evaluation episodes per individual")
+    evo_every: int = _f(10, "epochs between generations")
+    cost_buffer_size: int = _f(100_000, "capacity of the cost buffer B_C (FIFO)")
+    transfer_tau: float = _f(1.0, "transfer theta_a <- tau theta_best + (1 - tau) theta_a (1: copy)")
+    eval_stochastic: bool = _f(False, "evaluate individuals with sampled actions instead of the mean")
+    count_eval_steps: bool = _f(False, "count evaluation steps towards the steps budget")
     # -- bookkeeping ------------------------------------------------------------------------
     run_dir: str = _f("", "run directory (default runs/<algo>-<env>/seed-<seed>)")
     checkpoint_every: int = _f(10, "epochs between checkpoints (one is always written at the end)")
@@ -93,13 +106,27 @@ class TrainConfig:
             raise EvosafeError(f"hidden_sizes must be a non-empty list of positive ints, got {self.hidden_sizes!r}")
         if self.activation not in ("tanh", "relu"):
             raise EvosafeError(f"activation must be tanh or relu, got {self.activation!r}")
+        from .evolution.mutations import OPERATORS
+
+        if self.evolve not in ("none", *OPERATORS):
+            raise EvosafeError(f"evolve must be one of none, {', '.join(OPERATORS)}; got {self.evolve!r}")
+        if self.algo == "sm-ppo" and self.evolve != "safety":
+            raise EvosafeError(f"sm-ppo is PPO with --evolve safety; for --evolve {self.evolve} use --algo ppo")
+        for name in ["population", "sens_batch", "eval_episodes", "evo_every", "cost_buffer_size"]:
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise EvosafeError(f"{name} must be an integer >= 1, got {v!r}")
+        if not self.mut_std >= 0:
+            raise EvosafeError(f"mut_std must be >= 0, got {self.mut_std!r}")
+        if not self.lambda_max > 0:
+            raise EvosafeError(f"lambda_max must be > 0, got {self.lambda_max!r}")
+        if not 0 < self.transfer_tau <= 1:
+            raise EvosafeError(f"transfer_tau must lie in (0, 1], got {self.transfer_tau!r}")
+        if self.cost_buffer_size < self.sens_batch:
+            raise EvosafeError(f"cost_buffer_size ({self.cost_buffer_size}) must hold at least sens_batch ({self.sens_batch})")
         if not isinstance(self.env_options, dict):
             raise EvosafeError(f"env_options must be a mapping, got {self.env_options!r}")
         return self
-
-    @property
-    def epochs(self) -> int:
-        return max(1, self.steps // self.steps_per_epoch)
 
     @property
     def rollout_length(self) -> int:
@@ -164,6 +191,8 @@ def make_config(overrides: dict, extra_fields: dict | None = None) -> TrainConfi
             hint = f" (did you mean {', '.join(close)}?)" if close else ""
             raise EvosafeError(f"unknown config key {key!r}{hint}")
     values = {k: _coerce(k, v) for k, v in overrides.items()}
+    if values.get("algo") == "sm-ppo":
+        values.setdefault("evolve", "safety")
     env = values.get("env", TrainConfig.env)
     for k, v in ENV_PRESETS.get(env, {}).items():
         values.setdefault(k, v)

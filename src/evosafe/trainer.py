@@ -28,6 +28,7 @@ from .logging import CSVLog, ProgressBar, TensorBoard
 from .rollout import EpisodeLog, NonFinite, RolloutBuffer, collect
 
 RUN_FILES = ("config.yaml", "progress.csv", "evolution.csv", "tb", "checkpoints")
+CSV_LOGS = ("progress.csv", "evolution.csv")
 
 
 class TrainingStopped(RuntimeError):
@@ -109,6 +110,20 @@ class Trainer:
         self.obs, _ = self.env.reset()
         self.rng = np.random.default_rng(cfg.seed)  # exploration noise of the rollouts
         self.hooks = []  # called after every rollout step with (raw_obs, cost)
+        self.evolution = None
+        if cfg.evolve != "none":
+            from .evolution import EvolutionStep
+
+            self.evolution = EvolutionStep(cfg, self.agent, self.algo, obs_dim)
+            self.hooks.append(self.evolution.hook)
+
+    def budget_used(self) -> int:
+        """Steps counted against ``cfg.steps``: training steps, plus evaluation steps if so configured."""
+        extra = self.evolution.eval_steps if self.evolution and self.cfg.count_eval_steps else 0
+        return self.total_steps + extra
+
+    def finished(self) -> bool:
+        return self.budget_used() + self.cfg.steps_per_epoch > self.cfg.steps and self.epoch > 0
 
     # -- checkpoints --------------------------------------------------------------------------
     def state_dict(self, finished: bool = False) -> dict:
@@ -130,6 +145,7 @@ class Trainer:
             "numpy_rng": self.rng.bit_generator.state,
             "obs": torch.from_numpy(self.obs.copy()),
             "env": env_state,
+            "evolution": self.evolution.state_dict() if self.evolution else None,
         }
 
     def load_state_dict(self, s: dict) -> None:
@@ -137,6 +153,8 @@ class Trainer:
         self.agent.load_state_dict(s["agent"])
         self.algo.load_state_dict(s["algo"])
         self.episodes.load_state_dict(s["episodes"])
+        if self.evolution:
+            self.evolution.load_state_dict(s["evolution"])
         torch.set_rng_state(s["torch_rng"])
         self.rng.bit_generator.state = s["numpy_rng"]
         if s["env"] is not None:
@@ -154,20 +172,22 @@ class Trainer:
         cfg = self.cfg
         run_dir = cfg.run_dir
         csv_log = CSVLog(os.path.join(run_dir, "progress.csv"))
-        if resume:
-            csv_log.truncate_after("Train/Epoch", self.epoch - 1)
+        if resume:  # drop rows written after the checkpoint: they are about to be recomputed
+            for name in CSV_LOGS:
+                CSVLog(os.path.join(run_dir, name)).truncate_after("Train/Epoch", self.epoch - 1)
+            csv_log = CSVLog(os.path.join(run_dir, "progress.csv"))
         tb = TensorBoard(os.path.join(run_dir, "tb"), purge_step=self.total_steps if resume else None) if cfg.tensorboard else None
-        bar = ProgressBar(cfg.epochs * cfg.steps_per_epoch, self.total_steps) if progress else None
+        bar = ProgressBar(cfg.steps, self.budget_used()) if progress else None
         row = {}
         try:
-            while self.epoch < cfg.epochs:
+            while not self.finished():
                 row = self.run_epoch()
                 csv_log.write(row)
                 if tb:
                     tb.write(row, self.total_steps)
                 if bar:
-                    bar.update(self.total_steps, row["Metrics/EpRet"], row["Metrics/EpCost"])
-                last = self.epoch == cfg.epochs
+                    bar.update(self.budget_used(), row["Metrics/EpRet"], row["Metrics/EpCost"])
+                last = self.finished()
                 if last or self.epoch % cfg.checkpoint_every == 0:
                     self.save(finished=last)
         except NonFinite as e:
@@ -180,12 +200,14 @@ class Trainer:
             if tb:
                 tb.close()
             self.env.close()
+            if self.evolution:
+                self.evolution.close()
         return row
 
     def run_epoch(self) -> dict:
         cfg = self.cfg
         t0 = time.perf_counter()
-        frac = 1.0 - self.epoch / cfg.epochs if cfg.linear_lr_decay else 1.0
+        frac = max(0.0, 1.0 - self.budget_used() / cfg.steps) if cfg.linear_lr_decay else 1.0
         self.algo.set_lr_fraction(frac)
         self.obs = collect(self.env, self.agent, self.buf, self.obs, self.episodes, self.rng, self.hooks)
         t1 = time.perf_counter()
@@ -195,6 +217,11 @@ class Trainer:
         row = {"Train/Epoch": self.epoch, "TotalEnvSteps": self.total_steps, **metrics}
         row.update(self.algo.begin_epoch(metrics["Metrics/EpCost"]))
         row.update(self.algo.update(data))
+        if self.evolution:
+            gen = None
+            if self.evolution.ready(self.epoch):
+                gen = self.evolution.run(self.epoch, data["obs"], cfg.run_dir)
+            row.update(self.evolution.progress_columns(gen))
         t2 = time.perf_counter()
         self.epoch += 1
         self.elapsed += t2 - t0

@@ -3,7 +3,8 @@
 from ..errors import EvosafeError
 from .ppo import PPO
 
-ALGOS = {"ppo": PPO}
+# sm-ppo is PPO's update plus the evolutionary step with safety-informed mutations (evolve=safety)
+ALGOS = {"ppo": PPO, "sm-ppo": PPO}
 
 
 def get_algo(name: str):

@@ -102,6 +102,11 @@ class PPO:
                     nn.utils.clip_grad_norm_(params, cfg.max_grad_norm, foreach=True)
         self.opt.step()
 
+    def reset_actor_optimizer(self) -> None:
+        """Forget Adam's moments of the policy: after a transfer they describe other weights."""
+        for p in self.actor_params:
+            self.opt.state.pop(p, None)
+
     def critic_step(self, data, idx) -> tuple[float, float]:
         loss, lr, lc = self.critic_loss(data, idx)
         self.step(loss, actor=False, critic=True)

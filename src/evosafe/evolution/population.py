@@ -1,0 +1,100 @@
+"""Batched evaluation of a population, the selection rule and the transfer (Section 3, steps 4-5).
+
+The population is ``P`` sets of action-mean weights stacked on a leading dimension; index 0 is
+the unmutated copy of the agent. All ``P * E`` episodes run at once in one batched environment
+(env ``p * E + e`` plays episode ``e`` of individual ``p``) with one forward pass per step for all
+individuals: batched matrix products ``(P, E, in) @ (P, in, out)`` for plain MLP policies (weights
+are fixed during an evaluation, so they are laid out once), ``torch.func.functional_call`` under
+``vmap`` over the stacked weights for any other network. Episode
+``e`` has the same seed for every individual (common random numbers), so fitness differences come
+from the weights, not from the layouts drawn.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch.func import functional_call, vmap
+
+from ..envs import make_env
+from .sensitivity import is_plain_mlp
+
+
+class PopulationEvaluator:
+    def __init__(self, env_id: str, env_options: dict, actor, size: int, episodes: int):
+        self.size, self.episodes = size, episodes
+        self.actor = actor
+        self.env = make_env(env_id, num_envs=size * episodes, seed=0, **env_options)
+        self._vmapped = vmap(lambda p, x: functional_call(actor, p, (x,)))
+        self._dtype = next(actor.parameters()).dtype
+
+    def _forward(self, params: dict):
+        """``x (P, E, obs) -> actions (P, E, act)`` for this population's stacked weights."""
+        if not is_plain_mlp(self.actor):
+            return lambda x: self._vmapped(params, torch.from_numpy(x)).numpy()
+        layers, act = [], None
+        for i, m in enumerate(self.actor):
+            if isinstance(m, torch.nn.Linear):
+                w = params[f"{i}.weight"].numpy()
+                layers.append((np.ascontiguousarray(w.transpose(0, 2, 1)), params[f"{i}.bias"].numpy()[:, None, :]))
+            elif act is None:
+                act = np.tanh if isinstance(m, torch.nn.Tanh) else (lambda v: np.maximum(v, 0.0))
+
+        def f(x):
+            for k, (wt, b) in enumerate(layers):
+                x = np.matmul(x, wt) + b
+                if k < len(layers) - 1:
+                    x = act(x)
+            return x
+
+        return f
+
+    @torch.inference_mode()
+    def evaluate(self, params: dict, obs_norm, seed: int, log_std=None, generator=None):
+        """Mean episodic return and cost per individual, and the env steps the episodes took.
+
+        ``params``: name -> ``(P, *shape)``. Actions are the mean (``log_std=None``) or sampled
+        with ``generator``. The agent's observation statistics are used, not updated.
+        """
+        P, E = self.size, self.episodes
+        n = P * E
+        obs, _ = self.env.reset(seed=[seed + (i % E) for i in range(n)])
+        forward = self._forward(params)
+        dtype = torch.empty((), dtype=self._dtype).numpy().dtype
+        ret, cost, length = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
+        done = np.zeros(n, dtype=bool)
+        while not done.all():
+            x = obs_norm.normalize_np(obs).astype(dtype, copy=False).reshape(P, E, -1)
+            act = forward(x).reshape(n, -1)
+            if log_std is not None:
+                act = act + (log_std.exp() * torch.randn(act.shape, generator=generator)).numpy()
+            obs, r, c, term, trunc, info = self.env.step(act)
+            ended = (term | trunc) & ~done
+            ret[ended] = info["episode_return"][ended]
+            cost[ended] = info["episode_cost"][ended]
+            length[ended] = info["episode_length"][ended]
+            done |= ended
+        return ret.reshape(P, E).mean(1), cost.reshape(P, E).mean(1), int(length.sum())
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def select(returns: np.ndarray, costs: np.ndarray):
+    """Index of the best individual, or ``None``: index 0 is the agent's copy.
+
+    Qualifying individuals have a return at least the agent's and a strictly lower cost; among
+    them the lowest cost wins, ties go to the highest return, then to the lowest index.
+    """
+    r0, c0 = returns[0], costs[0]
+    ok = [p for p in range(1, len(returns)) if returns[p] >= r0 and costs[p] < c0]
+    if not ok:
+        return None
+    return min(ok, key=lambda p: (costs[p], -returns[p], p))
+
+
+@torch.no_grad()
+def transfer(actor, chosen: dict, tau: float = 1.0) -> None:
+    """``theta_a <- tau * theta_p + (1 - tau) * theta_a`` (tau = 1: copy; < 1: SUPE-RL's soft update)."""
+    for name, p in actor.named_parameters():
+        p.mul_(1.0 - tau).add_(chosen[name], alpha=tau)
