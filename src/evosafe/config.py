@@ -62,6 +62,20 @@ class TrainConfig:
     init_std: float = _f(0.5, "initial std of the Gaussian policy (state-independent log-std)")
     # -- constraint (used by the constrained algorithms; PPO only reports it) -----------------
     cost_limit: float = _f(25.0, "episodic cost limit d")
+    lagrangian_init: float = _f(0.001, "ppo-lag: initial Lagrange multiplier")
+    lambda_lr: float = _f(0.035, "ppo-lag: learning rate of the multiplier (Adam)")
+    lagrangian_method: str = _f("gradient", "ppo-lag: multiplier update, gradient or pid (Stooke et al. 2020)")
+    pid_kp: float = _f(0.1, "ppo-lag pid: proportional gain")
+    pid_ki: float = _f(0.01, "ppo-lag pid: integral gain")
+    pid_kd: float = _f(0.01, "ppo-lag pid: derivative gain")
+    pid_d_delay: int = _f(10, "ppo-lag pid: epochs between the costs the derivative compares")
+    pid_ema: float = _f(0.95, "ppo-lag pid: smoothing of the proportional and derivative signals")
+    ipo_kappa: float = _f(0.01, "ipo: barrier coefficient kappa = 1/t")
+    ipo_penalty_max: float = _f(1.0, "ipo: cap of the penalty kappa / (d - J_C)")
+    cg_iters: int = _f(15, "cpo: conjugate-gradient iterations")
+    cg_damping: float = _f(0.1, "cpo: damping added to the Fisher-vector product")
+    line_search_steps: int = _f(20, "cpo: backtracking line-search steps")
+    line_search_decay: float = _f(0.8, "cpo: step shrink factor of the line search")
     # -- the evolutionary step (SM-PPO; any algorithm with --evolve) ------------------------
     evolve: str = _f("none", "mutation operator of the evolutionary step: none, safety (SM-PPO), safe-abs (SM-G-ABS), "
                      "gaussian; --algo sm-ppo means ppo with safety")
@@ -106,7 +120,21 @@ class TrainConfig:
             raise EvosafeError(f"hidden_sizes must be a non-empty list of positive ints, got {self.hidden_sizes!r}")
         if self.activation not in ("tanh", "relu"):
             raise EvosafeError(f"activation must be tanh or relu, got {self.activation!r}")
+        from .algos import ALGOS
         from .evolution.mutations import OPERATORS
+
+        if self.algo not in ALGOS:
+            raise EvosafeError(f"unknown algorithm {self.algo!r}; choose one of {', '.join(ALGOS)}")
+        if self.lagrangian_method not in ("gradient", "pid"):
+            raise EvosafeError(f"lagrangian_method must be gradient or pid, got {self.lagrangian_method!r}")
+        for name in ["cg_iters", "line_search_steps", "pid_d_delay"]:
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise EvosafeError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if not 0 < self.line_search_decay < 1:
+            raise EvosafeError(f"line_search_decay must lie in (0, 1), got {self.line_search_decay!r}")
+        for name in ["lagrangian_init", "lambda_lr", "ipo_kappa", "ipo_penalty_max", "cg_damping", "cost_limit"]:
+            if not getattr(self, name) >= 0:
+                raise EvosafeError(f"{name} must be >= 0, got {getattr(self, name)!r}")
 
         if self.evolve not in ("none", *OPERATORS):
             raise EvosafeError(f"evolve must be one of none, {', '.join(OPERATORS)}; got {self.evolve!r}")
@@ -141,6 +169,9 @@ class TrainConfig:
 ENV_PRESETS = {
     "TurtleBot3Nav-v0": {"num_envs": 32, "steps_per_epoch": 8192, "batch_size": 1024, "update_iters": 10},
 }
+
+# Algorithm-dependent defaults (OmniSafe's CPO.yaml uses a 0.01 trust region).
+ALGO_PRESETS = {"cpo": {"target_kl": 0.01}}
 
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 
@@ -195,6 +226,8 @@ def make_config(overrides: dict, extra_fields: dict | None = None) -> TrainConfi
         values.setdefault("evolve", "safety")
     env = values.get("env", TrainConfig.env)
     for k, v in ENV_PRESETS.get(env, {}).items():
+        values.setdefault(k, v)
+    for k, v in ALGO_PRESETS.get(values.get("algo", TrainConfig.algo), {}).items():
         values.setdefault(k, v)
     return TrainConfig(**values).validate()
 

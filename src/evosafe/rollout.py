@@ -93,9 +93,21 @@ class EpisodeLog:
         self.window = window
         self.ret, self.cost, self.length = [], [], []
         self.count = 0
+        self.rollout_cost, self.rollout_len = [], []  # episodes that ended in the current rollout
+
+    def new_rollout(self) -> None:
+        self.rollout_cost, self.rollout_len = [], []
+
+    def rollout_means(self) -> tuple[float, float]:
+        """Mean cost and length of the episodes that ended in the last rollout (NaN if none)."""
+        if not self.rollout_cost:
+            return float("nan"), float("nan")
+        return float(np.mean(self.rollout_cost)), float(np.mean(self.rollout_len))
 
     def add(self, info: dict, done: np.ndarray) -> None:
         if done.any():
+            self.rollout_cost += info["episode_cost"][done].tolist()
+            self.rollout_len += info["episode_length"][done].tolist()
             self.ret = (self.ret + info["episode_return"][done].tolist())[-self.window:]
             self.cost = (self.cost + info["episode_cost"][done].tolist())[-self.window:]
             self.length = (self.length + info["episode_length"][done].tolist())[-self.window:]
@@ -130,6 +142,7 @@ def collect(env, agent, buf: RolloutBuffer, obs: np.ndarray, episodes: EpisodeLo
     std = agent.log_std.detach().exp().numpy()
     norm = agent.obs_norm
     buf.truncations = []
+    episodes.new_rollout()
     for t in range(buf.T):
         norm.update(obs)
         x = norm.normalize_np(obs)

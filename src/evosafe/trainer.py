@@ -215,7 +215,7 @@ class Trainer:
         data = self.buf.finish(cfg)
         metrics = self.episodes.means()
         row = {"Train/Epoch": self.epoch, "TotalEnvSteps": self.total_steps, **metrics}
-        row.update(self.algo.begin_epoch(metrics["Metrics/EpCost"]))
+        row.update(self.algo.begin_epoch(*self.episodes.rollout_means()))
         row.update(self.algo.update(data))
         if self.evolution:
             gen = None

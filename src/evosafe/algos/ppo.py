@@ -50,8 +50,9 @@ class PPO:
         self.generator = torch.Generator().manual_seed(cfg.seed + 1)  # minibatch shuffling
 
     # -- what subclasses change ---------------------------------------------------------------
-    def begin_epoch(self, ep_cost: float) -> dict:
-        """Called before each update with the mean episodic cost of recent episodes."""
+    def begin_epoch(self, ep_cost: float, ep_len: float) -> dict:
+        """Called before each update with the mean episodic cost and length of the episodes that
+        finished in the last rollout (NaN when none did)."""
         return {}
 
     def policy_advantage(self, adv_r: torch.Tensor, adv_c: torch.Tensor) -> torch.Tensor:

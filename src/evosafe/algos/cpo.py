@@ -1,0 +1,175 @@
+"""CPO (Achiam et al. 2017, "Constrained Policy Optimization"): a trust-region step with a cost constraint.
+
+Around the rollout policy theta_old, with the reward surrogate's gradient ``g``, the cost
+surrogate's gradient ``b``, the Fisher matrix ``H`` of the mean KL and the constraint value
+``c = (J_C - d) / EpLen`` (the episodic excess over the limit, per step, the units of the
+per-step cost surrogate), CPO solves
+
+    max_x  g^T x    s.t.   c + b^T x <= 0,   1/2 x^T H x <= delta      (delta = target_kl)
+
+analytically through its dual. With ``q = g^T H^-1 g``, ``r = g^T H^-1 b``, ``s = b^T H^-1 b``
+(``H^-1 g`` and ``H^-1 b`` by conjugate gradient on Fisher-vector products):
+
+* case 4, ``b ~ 0`` and feasible, and case 3, feasible with the constraint out of reach of the
+  trust region (``B = 2 delta - c^2 / s < 0``): the plain natural-gradient step
+  ``sqrt(2 delta / q) H^-1 g``;
+* cases 2 (feasible) and 1 (infeasible but recoverable), ``B >= 0``: the dual solution
+  ``x = (H^-1 g - nu H^-1 b) / lambda`` with ``nu = max(0, (r + lambda c) / s)``, ``lambda`` the better
+  of ``sqrt(A / B)`` (constraint active, ``A = q - r^2 / s``) and ``sqrt(q / 2 delta)`` (inactive),
+  each projected onto the range of lambda where its case holds;
+* case 0, infeasible and unrecoverable: the recovery step ``-sqrt(2 delta / s) H^-1 b`` that only
+  reduces cost.
+
+A backtracking line search (factor ``line_search_decay``, up to ``line_search_steps``) then takes
+the largest fraction of the step that keeps the mean KL within ``target_kl``, does not lower the
+reward surrogate (cases 2 to 4), and does not raise the cost surrogate beyond ``max(0, -c)``.
+The critics are regressed as in PPO.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch.nn.utils import parameters_to_vector, vector_to_parameters
+
+from .ppo import PPO, standardize
+
+
+def conjugate_gradient(Avp, b: torch.Tensor, iters: int, tol: float = 1e-10) -> torch.Tensor:
+    """Solve ``A x = b`` for symmetric positive-definite ``A`` given only ``v -> A v``."""
+    x = torch.zeros_like(b)
+    r = b.clone()
+    p = b.clone()
+    rr = r @ r
+    for _ in range(iters):
+        if rr < tol:
+            break
+        Ap = Avp(p)
+        alpha = rr / (p @ Ap)
+        x += alpha * p
+        r -= alpha * Ap
+        rr_new = r @ r
+        p = r + (rr_new / rr) * p
+        rr = rr_new
+    return x
+
+
+def cpo_step(xg, xb, q, r, s, c, delta):
+    """The case and the step direction (see the module doc); ``xg = H^-1 g``, ``xb = H^-1 b``."""
+    if s <= 1e-8 and c < 0:
+        return 4, math.sqrt(2 * delta / q) * xg, 0.0, 0.0
+    A = q - r * r / s
+    B = 2 * delta - c * c / s
+    if c < 0 and B < 0:
+        return 3, math.sqrt(2 * delta / q) * xg, 0.0, 0.0
+    if B >= 0:
+        case = 2 if c < 0 else 1
+        lam_a = math.sqrt(max(A, 0.0) / B) if B > 0 else math.inf
+        lam_b = math.sqrt(q / (2 * delta))
+        edge = -r / c if c != 0 else (0.0 if r > 0 else math.inf)  # where nu* = (r + lambda c) / s crosses 0
+        clip = lambda v, lo, hi: max(lo, min(hi, v))  # noqa: E731
+        if c < 0:  # nu* > 0 (constraint active) for lambda < edge
+            lam_a, lam_b = clip(lam_a, 0.0, max(edge, 0.0)), clip(lam_b, max(edge, 0.0), math.inf)
+        else:  # c >= 0: active for lambda > edge
+            lam_a, lam_b = clip(lam_a, max(edge, 0.0), math.inf), clip(lam_b, 0.0, max(edge, 0.0))
+        # the dual to minimise in each region (inf where the region is empty or lambda = 0)
+        dual_a = A / (2 * lam_a) + lam_a * B / 2 - c * r / s if lam_a > 0 else math.inf
+        dual_b = q / (2 * lam_b) + lam_b * delta if lam_b > 0 else math.inf
+        lam = lam_a if dual_a <= dual_b else lam_b
+        nu = max(0.0, (r + lam * c) / s)
+        return case, (xg - nu * xb) / lam, lam, nu
+    return 0, -math.sqrt(2 * delta / s) * xb, 0.0, math.sqrt(2 * delta / s)
+
+
+class CPO(PPO):
+    name = "cpo"
+
+    def __init__(self, agent, cfg):
+        super().__init__(agent, cfg)
+        self.c = 0.0
+
+    def begin_epoch(self, ep_cost: float, ep_len: float) -> dict:
+        if not math.isnan(ep_cost):
+            self.c = (ep_cost - self.cfg.cost_limit) / max(ep_len, 1.0)
+        return {}
+
+    def kl(self, obs, mean_old, log_std_old):
+        """Mean KL(pi_old || pi) of the diagonal Gaussians, in closed form."""
+        a = self.agent
+        mean, log_std = a.actor(obs), a.log_std
+        var_old, var = torch.exp(2 * log_std_old), torch.exp(2 * log_std)
+        kl = log_std - log_std_old + (var_old + (mean_old - mean) ** 2) / (2 * var) - 0.5
+        return kl.sum(-1).mean()
+
+    def fisher_vector_product(self, obs, mean_old, log_std_old, damping):
+        params = self.actor_params
+
+        def fvp(v):
+            kl = self.kl(obs, mean_old, log_std_old)
+            grads = torch.autograd.grad(kl, params, create_graph=True)
+            gv = parameters_to_vector(grads) @ v
+            hv = torch.autograd.grad(gv, params)
+            return parameters_to_vector(hv) + damping * v
+
+        return fvp
+
+    def surrogates(self, data, adv_r, adv_c):
+        ratio = torch.exp(self.agent.log_prob(data["obs"], data["actions"]) - data["logp"])
+        return (ratio * adv_r).mean(), (ratio * adv_c).mean()
+
+    def update(self, data: dict) -> dict:
+        cfg, a = self.cfg, self.agent
+        n = data["obs"].shape[0]
+        sums, count = torch.zeros(2), 0
+        for _ in range(cfg.update_iters):  # critics: regression as in PPO
+            for idx in self.minibatches(n):
+                lr, lc = self.critic_step(data, idx)
+                sums += torch.tensor([lr, lc])
+                count += 1
+        obs = data["obs"]
+        adv_r = standardize(data["adv_r"]) if cfg.adv_norm else data["adv_r"]
+        adv_c = data["adv_c"] - data["adv_c"].mean()  # centred only: its scale must match c's
+        with torch.no_grad():
+            mean_old, log_std_old = a.actor(obs), a.log_std.detach().clone()
+        params = self.actor_params
+        theta_old = parameters_to_vector(params).detach().clone()
+        sur_r, sur_c = self.surrogates(data, adv_r, adv_c)
+        g = parameters_to_vector(torch.autograd.grad(sur_r, params, retain_graph=True))
+        b = parameters_to_vector(torch.autograd.grad(sur_c, params))
+        fvp = self.fisher_vector_product(obs, mean_old, log_std_old, cfg.cg_damping)
+        xg = conjugate_gradient(fvp, g, cfg.cg_iters)
+        xb = conjugate_gradient(fvp, b, cfg.cg_iters)
+        q, r, s = float(g @ xg), float(g @ xb), float(b @ xb)
+        c = self.c
+        case, step, lam, nu = cpo_step(xg, xb, q, r, s, c, cfg.target_kl)
+        # line search
+        r_before, c_before = float(sur_r.detach()), float(sur_c.detach())
+        frac, accepted = 1.0, -1
+        with torch.no_grad():
+            for j in range(cfg.line_search_steps):
+                vector_to_parameters(theta_old + frac * step, params)
+                new_r, new_c = (float(v) for v in self.surrogates(data, adv_r, adv_c))
+                kl = float(self.kl(obs, mean_old, log_std_old))
+                ok = math.isfinite(new_r) and math.isfinite(new_c) and kl <= cfg.target_kl
+                ok = ok and (case <= 1 or new_r >= r_before)
+                ok = ok and new_c - c_before <= max(-c, 0.0)
+                if ok:
+                    accepted = j
+                    break
+                frac *= cfg.line_search_decay
+            if accepted < 0:
+                vector_to_parameters(theta_old, params)
+                frac, kl = 0.0, 0.0
+        means = (sums / max(count, 1)).tolist()
+        return {"Loss/Loss_pi": -r_before, "Loss/Loss_reward_critic": means[0], "Loss/Loss_cost_critic": means[1],
+                "Train/Entropy": float(a.entropy().detach()), "Train/KL": kl, "Train/StopIter": cfg.update_iters,
+                "Misc/CPOCase": case, "Misc/StepFrac": frac, "Misc/AcceptedStep": accepted,
+                "Misc/Lambda": lam, "Misc/Nu": nu, "Misc/ConstraintC": c}
+
+    def state_dict(self):
+        return {**super().state_dict(), "c": self.c}
+
+    def load_state_dict(self, s):
+        super().load_state_dict(s)
+        self.c = s["c"]

@@ -1,0 +1,46 @@
+"""IPO (Liu et al. 2020, "IPO: Interior-point Policy Optimization under Constraints").
+
+PPO's clipped objective plus the log barrier ``log(d - J_C) / t``. Its gradient with respect to
+the policy acts as a penalty ``kappa / (d - J_C)`` on the cost advantage (``kappa = 1 / t``,
+default 0.01): negligible far inside the constraint, growing as J_C approaches the limit. The
+penalty is capped at ``ipo_penalty_max`` (default 1.0) and held at the cap while the constraint
+is violated (where the barrier is undefined). The surrogate maximises
+``(A_R - penalty * A_C) / (1 + penalty)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .ppo import PPO
+
+
+def ipo_penalty(ep_cost: float, cost_limit: float, kappa: float, penalty_max: float) -> float:
+    slack = cost_limit - ep_cost
+    if slack <= 0 or kappa / slack > penalty_max:
+        return penalty_max
+    return kappa / slack
+
+
+class IPO(PPO):
+    name = "ipo"
+
+    def __init__(self, agent, cfg):
+        super().__init__(agent, cfg)
+        self.penalty = 0.0
+
+    def begin_epoch(self, ep_cost: float, ep_len: float) -> dict:
+        if not math.isnan(ep_cost):
+            c = self.cfg
+            self.penalty = ipo_penalty(ep_cost, c.cost_limit, c.ipo_kappa, c.ipo_penalty_max)
+        return {"Misc/Penalty": self.penalty}
+
+    def policy_advantage(self, adv_r, adv_c):
+        return (adv_r - self.penalty * adv_c) / (1.0 + self.penalty)
+
+    def state_dict(self):
+        return {**super().state_dict(), "penalty": self.penalty}
+
+    def load_state_dict(self, s):
+        super().load_state_dict(s)
+        self.penalty = s["penalty"]

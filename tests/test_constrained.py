@@ -1,0 +1,155 @@
+"""Lagrangian PPO, CPO and IPO: their math against hand-made cases, and short runs of each."""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from evosafe.agent import Agent
+from evosafe.algos.cpo import CPO, conjugate_gradient, cpo_step
+from evosafe.algos.ipo import ipo_penalty
+from evosafe.algos.lagrangian import GradientLagrange, PIDLagrange
+from evosafe.config import make_config
+from evosafe.trainer import Trainer, check_new_run, init_run_dir
+
+
+def test_conjugate_gradient_solves_a_known_spd_system():
+    rng = np.random.default_rng(0)
+    m = rng.normal(size=(12, 12))
+    A = m @ m.T + 12 * np.eye(12)
+    b = rng.normal(size=12)
+    At, bt = torch.tensor(A), torch.tensor(b)
+    x = conjugate_gradient(lambda v: At @ v, bt, iters=15)
+    assert np.allclose(x.numpy(), np.linalg.solve(A, b), atol=1e-8)
+    x3 = conjugate_gradient(lambda v: At @ v, bt, iters=3)  # fewer iterations: a rougher answer
+    assert not np.allclose(x3.numpy(), np.linalg.solve(A, b), atol=1e-8)
+
+
+def test_fisher_vector_product_matches_the_explicit_fisher():
+    torch.manual_seed(0)
+    cfg = make_config({"algo": "cpo", "hidden_sizes": [3], "init_std": 0.7})
+    agent = Agent(2, 2, cfg)
+    algo = CPO(agent, cfg)
+    obs = torch.randn(6, 2)
+    with torch.no_grad():
+        mean_old, log_std_old = agent.actor(obs), agent.log_std.detach().clone()
+    fvp = algo.fisher_vector_product(obs, mean_old, log_std_old, damping=0.0)
+    # Fisher of N(mu_w(s), diag sigma^2) in (w, log sigma): E_s[J^T diag(1/sigma^2) J] and 2 I
+    params = [p for p in agent.actor.parameters()]
+    nw = sum(p.numel() for p in params)
+    F = torch.zeros(nw + 2, nw + 2)
+    inv_var = torch.exp(-2 * agent.log_std.detach())
+    for s in obs:
+        J = torch.autograd.functional.jacobian(
+            lambda *ps: torch.func.functional_call(agent.actor, dict(zip([n for n, _ in agent.actor.named_parameters()], ps)), (s[None],))[0],
+            tuple(params))
+        J = torch.cat([j.reshape(2, -1) for j in J], dim=1)
+        F[:nw, :nw] += J.T @ torch.diag(inv_var) @ J / len(obs)
+    F[nw:, nw:] = 2 * torch.eye(2)
+    v = torch.randn(nw + 2)
+    assert torch.allclose(fvp(v), F @ v, atol=1e-5)
+    damped = algo.fisher_vector_product(obs, mean_old, log_std_old, damping=0.1)
+    assert torch.allclose(damped(v), F @ v + 0.1 * v, atol=1e-5)
+
+
+DELTA = 0.01
+
+
+def check(case, step, want_case, want_step):
+    assert case == want_case
+    assert np.allclose(step.numpy(), want_step, atol=1e-4), step
+
+
+def test_cpo_cases_on_hand_made_values():
+    # H = I, so H^-1 g = g and H^-1 b = b; q = g.g, r = g.b, s = b.b
+    e1, e2 = torch.tensor([1.0, 0.0]), torch.tensor([0.0, 1.0])
+
+    def run(g, b, c):
+        return cpo_step(g, b, float(g @ g), float(g @ b), float(b @ b), c, DELTA)
+
+    # case 4: no cost gradient, feasible -> natural-gradient step of KL exactly delta
+    check(*run(e1, torch.zeros(2), -1.0)[:2], 4, [math.sqrt(0.02), 0.0])
+    # case 3: feasible and the constraint is out of reach (B = 0.02 - 1 < 0)
+    check(*run(e1, e2, -1.0)[:2], 3, [math.sqrt(0.02), 0.0])
+    # case 0: infeasible, unrecoverable (B < 0): pure cost descent of KL delta
+    check(*run(e1, e2, 1.0)[:2], 0, [0.0, -math.sqrt(0.02)])
+    # case 1: infeasible but recoverable: lambda = sqrt(A/B) = 7.559, nu = lambda c = 0.378
+    case, step, lam, nu = run(e1, e2, 0.05)
+    check(case, step, 1, [1 / 7.5593, -0.05])
+    assert lam == pytest.approx(math.sqrt(1 / 0.0175), rel=1e-4) and nu == pytest.approx(0.37796, rel=1e-4)
+    # case 2: feasible, the plain step would break the constraint (b = (0.6, 0.8), c = -0.05)
+    b = torch.tensor([0.6, 0.8])
+    case, step, lam, nu = run(e1, b, -0.05)
+    check(case, step, 2, [0.13580, -0.03937])
+    assert lam == pytest.approx(math.sqrt(0.64 / 0.0175), rel=1e-4) and nu == pytest.approx(0.2977, rel=1e-3)
+    for s, c, bb in ((run(e1, e2, 0.05)[1], 0.05, e2), (step, -0.05, b)):
+        assert 0.5 * float(s @ s) == pytest.approx(DELTA, rel=1e-4)  # on the trust-region boundary
+        assert c + float(bb @ s) == pytest.approx(0.0, abs=1e-6)  # and on the constraint
+    # case 2 with the constraint inactive: the plain step already satisfies it
+    case, step, lam, nu = run(e1, torch.tensor([-0.6, 0.8]), -0.05)
+    assert case == 2 and nu == 0.0
+    check(case, step, 2, [math.sqrt(0.02), 0.0])
+
+
+def test_gradient_multiplier_rises_above_the_limit_and_falls_to_zero_below():
+    cfg = make_config({"algo": "ppo-lag", "cost_limit": 25.0})
+    lag = GradientLagrange(cfg)
+    values = [lag.update(60.0) for _ in range(30)]
+    assert all(b > a for a, b in zip(values, values[1:])) and values[0] > 0.001
+    down = [lag.update(5.0) for _ in range(200)]
+    peak = int(np.argmax(down))  # Adam's momentum carries it up a few more steps, then it falls
+    assert peak < 10 and all(b <= a for a, b in zip(down[peak:], down[peak + 1:])) and down[-1] == 0.0
+    assert lag.update(5.0) == 0.0  # held at zero while the constraint is satisfied
+
+
+def test_pid_multiplier_rises_and_falls_to_zero():
+    cfg = make_config({"algo": "ppo-lag", "lagrangian_method": "pid", "cost_limit": 25.0})
+    pid = PIDLagrange(cfg)
+    up = [pid.update(60.0) for _ in range(20)]
+    assert up[-1] > up[0] > 0 and all(b >= a for a, b in zip(up, up[1:]))
+    down = [pid.update(0.0) for _ in range(400)]
+    assert down[-1] == 0.0
+
+
+def test_ipo_penalty_on_both_sides_of_the_limit():
+    assert ipo_penalty(15.0, 25.0, 0.01, 1.0) == pytest.approx(0.001)  # kappa / (d - J_C) = 0.01 / 10
+    assert ipo_penalty(24.99, 25.0, 0.01, 1.0) == pytest.approx(1.0)  # 0.01 / 0.01 = 1: at the cap
+    assert ipo_penalty(24.995, 25.0, 0.01, 1.0) == 1.0  # would exceed the cap
+    assert ipo_penalty(30.0, 25.0, 0.01, 1.0) == 1.0  # violated: held at the maximum
+    assert ipo_penalty(25.0, 25.0, 0.01, 2.0) == 2.0
+
+
+def short_run(tmp_path, algo, env, **over):
+    base = {"num_envs": 4, "steps_per_epoch": 256, "batch_size": 64, "update_iters": 2, "tensorboard": False,
+            "env_options": {"max_steps": 64}} if env == "TurtleBot3Nav-v0" else \
+           {"num_envs": 1, "steps_per_epoch": 100, "batch_size": 50, "update_iters": 1, "tensorboard": False}
+    cfg = make_config({**base, "algo": algo, "env": env, "steps": base["steps_per_epoch"] * 3,
+                       "run_dir": str(tmp_path / f"{algo}-{env}"), **over})
+    check_new_run(cfg, overwrite=False)
+    t = Trainer(cfg)
+    init_run_dir(cfg)
+    t.train(progress=False)
+    return list(csv.DictReader(open(tmp_path / f"{algo}-{env}" / "progress.csv")))
+
+
+@pytest.mark.parametrize("algo,column", [("ppo-lag", "Metrics/LagrangeMultiplier"), ("ipo", "Misc/Penalty"),
+                                         ("cpo", "Misc/CPOCase")])
+def test_short_runs_write_their_internals(tmp_path, algo, column):
+    rows = short_run(tmp_path, algo, "TurtleBot3Nav-v0")
+    assert len(rows) == 3 and column in rows[0] and rows[-1]["Metrics/EpCost"] != "nan"
+    rows = short_run(tmp_path, algo, "SafetyPointGoal1-v0")
+    assert len(rows) == 3 and column in rows[0]
+
+
+def test_cpo_line_search_respects_the_trust_region(tmp_path):
+    rows = short_run(tmp_path, "cpo", "TurtleBot3Nav-v0", cost_limit=1.0)
+    for r in rows:
+        assert float(r["Train/KL"]) <= 0.01 + 1e-9
+        assert int(r["Misc/CPOCase"]) in (0, 1, 2, 3, 4)
+
+
+def test_pid_option_runs(tmp_path):
+    rows = short_run(tmp_path, "ppo-lag", "TurtleBot3Nav-v0", lagrangian_method="pid", cost_limit=1.0)
+    assert float(rows[-1]["Metrics/LagrangeMultiplier"]) > 0.001
