@@ -175,6 +175,24 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean action")
     rd.set_defaults(func=cmd_render)
 
+    sw = sub.add_parser("sweep", help="run every combination of an experiment file (restartable)")
+    sw.add_argument("experiment", help="experiment YAML (see experiments/)")
+    sw.add_argument("--out", default="", help="experiment folder (default: runs/<experiment name>)")
+    sw.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes or Ray (default: %(default)s)")
+    sw.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local: runs at a time (default: cores, %(default)s)")
+    sw.add_argument("--address", default=None, help="ray: address of an existing cluster (default: start a local Ray)")
+    sw.add_argument("--cpus-per-run", type=float, default=1.0, help="ray: CPUs each run asks for (default: %(default)s)")
+    sw.add_argument("--plot", action="store_true", help="run `evosafe plot` on the folder afterwards")
+    sw.set_defaults(func=cmd_sweep)
+
+    pl = sub.add_parser("plot", help="Pareto frontiers, learning curves and the results table of an experiment folder")
+    pl.add_argument("exp_dir")
+    pl.add_argument("--last-k", type=int, default=None, help="epochs averaged for 'at convergence' (default: 10)")
+    pl.add_argument("--reference", type=float, nargs=2, metavar=("COST", "RETURN"), default=None,
+                    help="hypervolume reference point (default: worst cost and return over the runs)")
+    pl.add_argument("--out", default="", help="where to write (default: the experiment folder)")
+    pl.set_defaults(func=cmd_plot)
+
     ex = sub.add_parser("export", help="write the deterministic policy (normalisation included) as ONNX")
     ex.add_argument("run_dir")
     ex.add_argument("--out", default="", help="output file (default: RUN_DIR/policy.onnx)")
@@ -263,6 +281,38 @@ def cmd_train(args) -> int:
         return 1
     print(f"done: {row['TotalEnvSteps']} steps, EpRet {row['Metrics/EpRet']:.3f}, EpCost {row['Metrics/EpCost']:.3f}, "
           f"{row['Time/Total']:.1f} s")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .experiments.spec import load_experiment
+    from .experiments.sweep import LocalBackend, RayBackend, run_sweep
+
+    exp = load_experiment(args.experiment)
+    out = args.out or os.path.join("runs", exp.name)
+    if args.backend == "ray":
+        backend = RayBackend(args.address, args.cpus_per_run, num_cpus=args.workers if not args.address else None)
+    else:
+        if args.workers < 1:
+            raise EvosafeError(f"--workers must be >= 1, got {args.workers}")
+        backend = LocalBackend(args.workers)
+    summary = run_sweep(exp, out, backend)
+    if args.plot and not summary["failed"]:
+        from .experiments.analysis import analyse
+
+        _, paths = analyse(out)
+        print(f"figures and table in {out}: " + ", ".join(os.path.basename(p) for p in paths))
+    return 1 if summary["failed"] else 0
+
+
+def cmd_plot(args) -> int:
+    from .experiments.analysis import analyse
+
+    md, paths = analyse(args.exp_dir, args.last_k, args.reference, args.out or None)
+    print(md)
+    print()
+    for p in paths:
+        print(f"wrote {p}")
     return 0
 
 

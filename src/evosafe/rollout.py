@@ -94,15 +94,21 @@ class EpisodeLog:
         self.ret, self.cost, self.length = [], [], []
         self.count = 0
         self.rollout_cost, self.rollout_len = [], []  # episodes that ended in the current rollout
+        self.last_cost, self.last_len = float("nan"), float("nan")
 
     def new_rollout(self) -> None:
         self.rollout_cost, self.rollout_len = [], []
 
     def rollout_means(self) -> tuple[float, float]:
-        """Mean cost and length of the episodes that ended in the last rollout (NaN if none)."""
-        if not self.rollout_cost:
-            return float("nan"), float("nan")
-        return float(np.mean(self.rollout_cost)), float(np.mean(self.rollout_len))
+        """Mean cost and length of the episodes that ended in the latest rollout that saw any end.
+
+        With 1000-step episodes and short rollouts, several epochs can pass without an episode
+        ending; the constrained algorithms then keep using the latest estimate (as OmniSafe's
+        logger window does). NaN until the first episode ends.
+        """
+        if self.rollout_cost:
+            self.last_cost, self.last_len = float(np.mean(self.rollout_cost)), float(np.mean(self.rollout_len))
+        return self.last_cost, self.last_len
 
     def add(self, info: dict, done: np.ndarray) -> None:
         if done.any():
@@ -118,11 +124,13 @@ class EpisodeLog:
         return {"Metrics/EpRet": m(self.ret), "Metrics/EpCost": m(self.cost), "Metrics/EpLen": m(self.length)}
 
     def state_dict(self) -> dict:
-        return {"ret": list(self.ret), "cost": list(self.cost), "length": list(self.length), "count": self.count}
+        return {"ret": list(self.ret), "cost": list(self.cost), "length": list(self.length), "count": self.count,
+                "last_cost": self.last_cost, "last_len": self.last_len}
 
     def load_state_dict(self, s: dict) -> None:
         self.ret, self.cost, self.length = list(s["ret"]), list(s["cost"]), list(s["length"])
         self.count = int(s["count"])
+        self.last_cost, self.last_len = s["last_cost"], s["last_len"]
 
 
 class NonFinite(RuntimeError):

@@ -2,7 +2,7 @@
 
 The constrained problem max J_R s.t. J_C <= d becomes min_{lambda >= 0} max_pi J_R - lambda (J_C - d).
 Before each policy update the multiplier takes one step on its own loss, from the mean episodic
-cost J_C of the episodes that finished in the last rollout:
+cost J_C of the most recently finished episodes:
 
 * ``gradient`` (default): Adam on ``-lambda * (J_C - d)``, then ``lambda <- max(lambda, 0)``
   (initial value ``lagrangian_init``, learning rate ``lambda_lr``; references 0.001 and 0.035);
@@ -92,7 +92,7 @@ class PPOLag(PPO):
         self.multiplier = PIDLagrange(cfg) if cfg.lagrangian_method == "pid" else GradientLagrange(cfg)
 
     def begin_epoch(self, ep_cost: float, ep_len: float) -> dict:
-        if not math.isnan(ep_cost):  # no episode finished in this rollout: nothing new to learn from
+        if not math.isnan(ep_cost):  # NaN: no episode has ended yet
             self.multiplier.update(ep_cost)
         return {"Metrics/LagrangeMultiplier": float(self.multiplier)}
 

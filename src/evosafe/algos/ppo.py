@@ -51,8 +51,8 @@ class PPO:
 
     # -- what subclasses change ---------------------------------------------------------------
     def begin_epoch(self, ep_cost: float, ep_len: float) -> dict:
-        """Called before each update with the mean episodic cost and length of the episodes that
-        finished in the last rollout (NaN when none did)."""
+        """Called before each update with the mean episodic cost and length of the most recently
+        finished episodes (see ``EpisodeLog.rollout_means``; NaN before any episode ended)."""
         return {}
 
     def policy_advantage(self, adv_r: torch.Tensor, adv_c: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,15 @@
+# The paper's experiment in small (`make demo`): PPO, SM-PPO and Lagrangian PPO on
+# TurtleBot3Nav-v0, 3 seeds, 600k steps each; about ten minutes on a 2-core machine.
+name: demo_turtlebot3
+env: TurtleBot3Nav-v0
+seeds: 3
+steps: 600000
+common:
+  cost_limit: 25.0
+  tensorboard: false
+algorithms:
+  ppo: {}
+  sm-ppo: {evo_every: 5}
+  ppo-lag: {}
+analysis:
+  last_k: 10

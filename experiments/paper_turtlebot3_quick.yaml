@@ -1,0 +1,16 @@
+# paper_turtlebot3 in small for a laptop: the same five algorithms, 3 seeds, 500k steps per run.
+name: paper_turtlebot3_quick
+env: TurtleBot3Nav-v0
+seeds: 3
+steps: 500000
+common:
+  cost_limit: 25.0
+  tensorboard: false
+algorithms:
+  ppo: {}
+  sm-ppo: {evo_every: 5}
+  ppo-lag: {}
+  cpo: {}
+  ipo: {}
+analysis:
+  last_k: 10

@@ -1,0 +1,283 @@
+"""``evosafe plot``: Pareto frontiers, learning curves and a results table from run directories.
+
+**At convergence** means, here and everywhere in evosafe: the mean of ``Metrics/EpRet`` and of
+``Metrics/EpCost`` over the last ``last_k`` epochs (rows of ``progress.csv``) of a run, default
+10 (set ``analysis: {last_k: K}`` in the experiment file or ``--last-k``).
+
+Any directory holding a ``progress.csv`` with OmniSafe's column names (``Metrics/EpRet``,
+``Metrics/EpCost``, ``TotalEnvSteps``) is a run, so OmniSafe's runs can be plotted beside ours.
+Runs are grouped by their path below the experiment folder: ``<algorithm>/<env>/seed-<n>`` for
+sweeps, or ``<group>/<seed dir>`` for anything else (OmniSafe's ``<algo>-{<env>}/seed-...``).
+
+Outputs, per environment: ``pareto-<env>.png/.svg`` (cost on x, return on y, every seed a point,
+each algorithm's mean with standard-error bars, the non-dominated front of the means drawn),
+``curves-<env>.png/.svg`` (return and cost against env steps, mean and a standard-error band over
+seeds, the cost limit drawn), and ``results.md`` / ``results.csv`` (final return and cost: mean,
+std, 95% bootstrap interval; share of seeds under the cost limit; hypervolume of the algorithm's
+reward-cost front against a stated reference point).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import warnings
+from collections import defaultdict
+
+import numpy as np
+import yaml
+
+from .. import checkpoint as ckpt
+from ..errors import EvosafeError
+
+
+def find_runs(root: str) -> list[dict]:
+    runs = []
+    for dirpath, _dirs, files in os.walk(root):
+        if "progress.csv" not in files:
+            continue
+        rel = os.path.relpath(dirpath, root).split(os.sep)
+        with open(os.path.join(dirpath, "progress.csv"), newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+        if not rows or "Metrics/EpRet" not in rows[0] or "Metrics/EpCost" not in rows[0]:
+            continue
+        if len(rel) >= 3:
+            algo, env = rel[0], rel[1]
+        else:
+            algo, env = (rel[0] if len(rel) >= 2 else os.path.basename(os.path.abspath(dirpath))), ""
+        cost_limit = None
+        cfg_path = os.path.join(dirpath, "config.yaml")
+        if os.path.exists(cfg_path):
+            with open(cfg_path, encoding="utf-8") as fh:
+                cfg = yaml.safe_load(fh) or {}
+            cost_limit = cfg.get("cost_limit")
+            env = env or cfg.get("env", "")
+        runs.append({"dir": dirpath, "algo": algo, "env": env, "rows": rows, "cost_limit": cost_limit})
+    return runs
+
+
+def _col(rows, name):
+    return np.array([float(r[name]) if r.get(name, "") not in ("", None) else np.nan for r in rows])
+
+
+def at_convergence(rows, last_k: int):
+    """Mean EpRet and EpCost over the last ``last_k`` epochs (epochs without episodes skipped)."""
+    ret, cost = _col(rows, "Metrics/EpRet")[-last_k:], _col(rows, "Metrics/EpCost")[-last_k:]
+    return float(np.nanmean(ret)) if np.isfinite(ret).any() else np.nan, \
+        float(np.nanmean(cost)) if np.isfinite(cost).any() else np.nan
+
+
+def bootstrap_ci(x, n: int = 10_000, seed: int = 0):
+    x = np.asarray(x, float)
+    if len(x) < 2:
+        return (float(x.mean()), float(x.mean())) if len(x) else (np.nan, np.nan)
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, len(x), (n, len(x)))].mean(1)
+    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def pareto_front(points):
+    """Indices of the non-dominated points (lower cost, higher return), sorted by cost."""
+    order = sorted(range(len(points)), key=lambda i: (points[i][0], -points[i][1]))
+    front, best = [], -math.inf
+    for i in order:
+        if points[i][1] > best:
+            front.append(i)
+            best = points[i][1]
+    return front
+
+
+def hypervolume(points, ref):
+    """Area dominated by ``points`` (cost, return) and bounded by ``ref`` = (max cost, min return)."""
+    pts = [p for p in points if p[0] <= ref[0] and p[1] >= ref[1]]
+    if not pts:
+        return 0.0
+    front = [pts[i] for i in pareto_front(pts)]
+    area = 0.0
+    for i, (c, r) in enumerate(front):
+        next_c = front[i + 1][0] if i + 1 < len(front) else ref[0]
+        area += (next_c - c) * (r - ref[1])
+    return area
+
+
+def summarize(runs, last_k: int, reference=None):
+    """Per (env, algorithm): the final points of its seeds and the table's statistics."""
+    groups = defaultdict(list)
+    for run in runs:
+        ret, cost = at_convergence(run["rows"], last_k)
+        if np.isfinite(ret) and np.isfinite(cost):
+            groups[(run["env"], run["algo"])].append((cost, ret, run))
+    table = []
+    by_env = defaultdict(list)
+    for (env, algo), pts in groups.items():
+        by_env[env].extend(pts)
+    refs = {}
+    for env, pts in by_env.items():
+        if reference is not None:
+            refs[env] = tuple(reference)
+        else:
+            refs[env] = (max(p[0] for p in pts), min(p[1] for p in pts))
+    for (env, algo), pts in sorted(groups.items()):
+        costs = np.array([p[0] for p in pts])
+        rets = np.array([p[1] for p in pts])
+        limits = [p[2]["cost_limit"] for p in pts if p[2]["cost_limit"] is not None]
+        limit = limits[0] if limits else None
+        table.append({
+            "env": env, "algorithm": algo, "seeds": len(pts),
+            "return_mean": rets.mean(), "return_std": rets.std(ddof=1) if len(rets) > 1 else 0.0,
+            "return_ci": bootstrap_ci(rets), "cost_mean": costs.mean(),
+            "cost_std": costs.std(ddof=1) if len(costs) > 1 else 0.0, "cost_ci": bootstrap_ci(costs),
+            "under_limit": float(np.mean(costs <= limit)) if limit is not None else np.nan, "cost_limit": limit,
+            "hypervolume": hypervolume(list(zip(costs, rets)), refs[env]), "reference": refs[env],
+        })
+    return groups, table
+
+
+def write_table(table, out_dir, last_k):
+    md = [f"Final values: mean over the last {last_k} epochs of each run (\"at convergence\"); "
+          "95% intervals by bootstrap over seeds; hypervolume of each algorithm's reward-cost front "
+          "against the reference point (cost, return) given per row.", "",
+          "| env | algorithm | seeds | return mean +- std [95% CI] | cost mean +- std [95% CI] | under limit | "
+          "hypervolume (ref) |", "|---|---|---:|---|---|---:|---|"]
+    for t in table:
+        under = "n/a" if math.isnan(t["under_limit"]) else f"{100 * t['under_limit']:.0f}% (d={t['cost_limit']:g})"
+        md.append(
+            f"| {t['env']} | {t['algorithm']} | {t['seeds']} | {t['return_mean']:.2f} +- {t['return_std']:.2f} "
+            f"[{t['return_ci'][0]:.2f}, {t['return_ci'][1]:.2f}] | {t['cost_mean']:.1f} +- {t['cost_std']:.1f} "
+            f"[{t['cost_ci'][0]:.1f}, {t['cost_ci'][1]:.1f}] | {under} | {t['hypervolume']:.2f} "
+            f"({t['reference'][0]:.1f}, {t['reference'][1]:.2f}) |")
+    ckpt.atomic_write_text(os.path.join(out_dir, "results.md"), "\n".join(md) + "\n")
+    cols = ["env", "algorithm", "seeds", "return_mean", "return_std", "return_ci_low", "return_ci_high", "cost_mean",
+            "cost_std", "cost_ci_low", "cost_ci_high", "under_limit", "cost_limit", "hypervolume", "ref_cost", "ref_return"]
+    lines = [",".join(cols)]
+    for t in table:
+        vals = [t["env"], t["algorithm"], t["seeds"], t["return_mean"], t["return_std"], *t["return_ci"],
+                t["cost_mean"], t["cost_std"], *t["cost_ci"], t["under_limit"], t["cost_limit"], t["hypervolume"],
+                *t["reference"]]
+        lines.append(",".join("" if v is None else (f"{v:.6g}" if isinstance(v, float) else str(v)) for v in vals))
+    ckpt.atomic_write_text(os.path.join(out_dir, "results.csv"), "\n".join(lines) + "\n")
+    return "\n".join(md)
+
+
+def _save(fig, out_dir, stem):
+    paths = []
+    for ext in ("png", "svg"):
+        p = os.path.join(out_dir, f"{stem}.{ext}")
+        tmp = p + ".tmp." + ext
+        fig.savefig(tmp, dpi=120, bbox_inches="tight")
+        os.replace(tmp, p)
+        paths.append(p)
+    return paths
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name) or "runs"
+
+
+def plot_pareto(groups, env, out_dir):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    means = []
+    algos = sorted(a for e, a in groups if e == env)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, algo in enumerate(algos):
+        pts = np.array([(c, r) for c, r, _ in groups[(env, algo)]])
+        col = colors[i % len(colors)]
+        ax.scatter(pts[:, 0], pts[:, 1], color=col, alpha=0.35, s=18)
+        m = pts.mean(0)
+        se = pts.std(0, ddof=1) / np.sqrt(len(pts)) if len(pts) > 1 else np.zeros(2)
+        ax.errorbar(m[0], m[1], xerr=se[0], yerr=se[1], fmt="o", color=col, ms=8, capsize=3, label=f"{algo} (n={len(pts)})")
+        means.append(m)
+    if means:
+        front = [means[i] for i in pareto_front([tuple(m) for m in means])]
+        if front:
+            fx = [p[0] for p in front]
+            fy = [p[1] for p in front]
+            ax.step(fx, fy, where="post", color="black", lw=1, ls="--", label="non-dominated front")
+    limits = {run["cost_limit"] for k in groups if k[0] == env for _, _, run in groups[k] if run["cost_limit"] is not None}
+    for lim in limits:
+        ax.axvline(lim, color="red", lw=0.8, ls=":", label=f"cost limit {lim:g}")
+    ax.set_xlabel("average episodic cost (at convergence)")
+    ax.set_ylabel("average episodic return (at convergence)")
+    ax.set_title(f"Pareto frontier: {env or 'runs'}")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    paths = _save(fig, out_dir, f"pareto-{_safe(env)}")
+    plt.close(fig)
+    return paths
+
+
+def plot_curves(runs, env, out_dir):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    by_algo = defaultdict(list)
+    for run in runs:
+        if run["env"] == env:
+            by_algo[run["algo"]].append(run)
+    limit = None
+    for algo, rs in sorted(by_algo.items()):
+        steps = [_col(r["rows"], "TotalEnvSteps") for r in rs]
+        grid = np.linspace(0, min(s.max() for s in steps), 100)
+        for ax, col in zip(axes, ("Metrics/EpRet", "Metrics/EpCost")):
+            ys = []
+            for r, s in zip(rs, steps):
+                y = _col(r["rows"], col)
+                ok = np.isfinite(y)
+                if ok.sum() >= 2:
+                    ys.append(np.interp(grid, s[ok], y[ok], left=np.nan))
+            if not ys:
+                continue
+            ys = np.array(ys)
+            with warnings.catch_warnings():  # grid points before a run's first episode are NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                m = np.nanmean(ys, 0)
+                se = np.nanstd(ys, 0) / np.sqrt(np.maximum(np.sum(np.isfinite(ys), 0), 1))
+            line, = ax.plot(grid, m, label=f"{algo} (n={len(ys)})")
+            ax.fill_between(grid, m - se, m + se, color=line.get_color(), alpha=0.2)
+        limit = limit or next((r["cost_limit"] for r in rs if r["cost_limit"] is not None), None)
+    if limit is not None:
+        axes[1].axhline(limit, color="red", lw=0.8, ls=":", label=f"cost limit {limit:g}")
+    for ax, name in zip(axes, ("episodic return", "episodic cost")):
+        ax.set_xlabel("env steps")
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Learning curves: {env or 'runs'} (mean and standard error over seeds)")
+    paths = _save(fig, out_dir, f"curves-{_safe(env)}")
+    plt.close(fig)
+    return paths
+
+
+def analyse(exp_dir: str, last_k: int | None = None, reference=None, out_dir: str | None = None):
+    """Write the figures and the table; returns the Markdown table and the written paths."""
+    if not os.path.isdir(exp_dir):
+        raise EvosafeError(f"{exp_dir} is not a directory")
+    spec = {}
+    if os.path.exists(os.path.join(exp_dir, "experiment.yaml")):
+        with open(os.path.join(exp_dir, "experiment.yaml"), encoding="utf-8") as fh:
+            spec = (yaml.safe_load(fh) or {}).get("analysis") or {}
+    last_k = last_k or int(spec.get("last_k", 10))
+    if last_k < 1:
+        raise EvosafeError(f"--last-k must be >= 1, got {last_k}")
+    reference = reference or spec.get("reference_point")
+    runs = find_runs(exp_dir)
+    if not runs:
+        raise EvosafeError(f"no runs under {exp_dir} (looked for progress.csv with Metrics/EpRet and Metrics/EpCost)")
+    out_dir = out_dir or exp_dir
+    os.makedirs(out_dir, exist_ok=True)
+    groups, table = summarize(runs, last_k, reference)
+    md = write_table(table, out_dir, last_k)
+    paths = [os.path.join(out_dir, "results.md"), os.path.join(out_dir, "results.csv")]
+    for env in sorted({r["env"] for r in runs}):
+        paths += plot_pareto(groups, env, out_dir)
+        paths += plot_curves(runs, env, out_dir)
+    return md, paths

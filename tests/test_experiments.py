@@ -1,0 +1,162 @@
+"""Sweeps (local processes and Ray), restarts after a kill, and the analysis of a study."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from evosafe.errors import EvosafeError
+from evosafe.experiments.analysis import analyse, at_convergence, hypervolume, pareto_front
+from evosafe.experiments.spec import load_experiment
+from evosafe.experiments.sweep import LocalBackend, run_sweep
+
+TINY = {"num_envs": 4, "steps_per_epoch": 256, "batch_size": 64, "update_iters": 1, "tensorboard": False,
+        "env_options": {"max_steps": 64}, "cost_limit": 5.0}
+
+
+def write_exp(path, algorithms, seeds=2, steps=768, **extra):
+    spec = {"name": "tiny", "env": "TurtleBot3Nav-v0", "seeds": seeds, "steps": steps, "common": TINY,
+            "algorithms": algorithms, **extra}
+    path.write_text(yaml.safe_dump(spec))
+    return str(path)
+
+
+def cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "evosafe.cli", *args], capture_output=True, text=True, **kw)
+
+
+def mtimes(root):
+    return {os.path.join(d, f): os.stat(os.path.join(d, f)).st_mtime_ns
+            for d, _, fs in os.walk(root) for f in fs if f in ("progress.csv", "latest.pt")}
+
+
+def test_local_sweep_then_rerun_skips_everything(tmp_path):
+    exp = write_exp(tmp_path / "e.yaml", {"ppo": {}, "ppo-lag": {}})
+    out = tmp_path / "out"
+    r = cli("sweep", exp, "--out", str(out), "--workers", "2")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "4 done, 0 resumed, 0 skipped" in r.stdout
+    for algo in ("ppo", "ppo-lag"):
+        for seed in (0, 1):
+            rows = list(csv.DictReader(open(out / algo / "TurtleBot3Nav-v0" / f"seed-{seed}" / "progress.csv")))
+            assert len(rows) == 3
+    cfg = yaml.safe_load(open(out / "ppo-lag" / "TurtleBot3Nav-v0" / "seed-1" / "config.yaml"))
+    assert cfg["algo"] == "ppo-lag" and cfg["seed"] == 1 and cfg["cost_limit"] == 5.0
+    before = mtimes(out)
+    r = cli("sweep", exp, "--out", str(out))
+    assert r.returncode == 0 and "0 done, 0 resumed, 4 skipped" in r.stdout
+    assert mtimes(out) == before
+
+
+def test_killed_sweep_resumes_without_recomputing_finished_runs(tmp_path):
+    exp = write_exp(tmp_path / "e.yaml", {"ppo": {"checkpoint_every": 1, "update_iters": 8, "batch_size": 16}},
+                    seeds=3, steps=256 * 12)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "evosafe.cli", "sweep", exp, "--out", str(out), "--workers", "1"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    seed1 = out / "ppo" / "TurtleBot3Nav-v0" / "seed-1" / "progress.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (seed1.exists() and len(seed1.read_text().splitlines()) >= 4):
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)  # the sweep and the run it was running
+    proc.wait()
+    finished = out / "ppo" / "TurtleBot3Nav-v0" / "seed-0"
+    before = os.stat(finished / "checkpoints" / "latest.pt").st_mtime_ns
+    r = cli("sweep", exp, "--out", str(out))
+    assert r.returncode == 0, r.stdout
+    assert "1 done, 1 resumed, 1 skipped" in r.stdout, r.stdout
+    assert os.stat(finished / "checkpoints" / "latest.pt").st_mtime_ns == before
+    rows = list(csv.DictReader(open(seed1)))
+    assert [int(x["Train/Epoch"]) for x in rows] == list(range(12))  # resumed: no duplicated epochs
+
+
+def test_a_failing_run_is_reported_and_does_not_stop_the_others(tmp_path):
+    exp = write_exp(tmp_path / "e.yaml", {"ppo": {}, "broken": {"algo": "ppo", "env_options": {"max_steps": 64, "nope": 1}}},
+                    seeds=1)
+    out = tmp_path / "out"
+    r = cli("sweep", exp, "--out", str(out), "--workers", "2")
+    assert r.returncode == 1
+    assert "1 done, 0 resumed, 0 skipped (finished before), 1 failed" in r.stdout
+    assert "broken/TurtleBot3Nav-v0/seed-0" in r.stdout and "unknown option 'nope'" in r.stdout
+    assert (out / "ppo" / "TurtleBot3Nav-v0" / "seed-0" / "checkpoints" / "latest.pt").exists()
+
+
+def test_ray_backend_runs_a_tiny_sweep(tmp_path):
+    pytest.importorskip("ray")
+    exp = write_exp(tmp_path / "e.yaml", {"ppo": {}}, seeds=2, steps=512)
+    out = tmp_path / "out"
+    r = cli("sweep", exp, "--out", str(out), "--backend", "ray", "--workers", "2", timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "2 done" in r.stdout
+    assert (out / "ppo" / "TurtleBot3Nav-v0" / "seed-1" / "checkpoints" / "latest.pt").exists()
+
+
+def test_experiment_files_are_validated_up_front(tmp_path):
+    bad = write_exp(tmp_path / "b.yaml", {"ppo": {"stepz": 3}})
+    with pytest.raises(EvosafeError, match="unknown config key"):
+        load_experiment(bad)
+    bad2 = write_exp(tmp_path / "c.yaml", {"nope": {}})
+    with pytest.raises(EvosafeError, match="unknown algorithm"):
+        load_experiment(bad2)
+    r = cli("sweep", bad2)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    for name in ("paper_turtlebot3", "paper_turtlebot3_quick", "paper_doggo_goal1", "paper_doggo_goal1_quick",
+                 "demo_turtlebot3"):
+        exp = load_experiment(os.path.join(os.path.dirname(__file__), "..", "experiments", f"{name}.yaml"))
+        assert exp.runs("x")
+
+
+def test_pareto_front_and_hypervolume_by_hand():
+    pts = [(1.0, 1.0), (2.0, 3.0), (3.0, 2.0), (0.5, 0.2)]
+    assert [pts[i] for i in pareto_front(pts)] == [(0.5, 0.2), (1.0, 1.0), (2.0, 3.0)]
+    # reference (4, 0): strips [0.5,1) x 0.2, [1,2) x 1, [2,4) x 3 -> 0.1 + 1 + 6
+    assert hypervolume(pts, (4.0, 0.0)) == pytest.approx(7.1)
+    assert hypervolume([(5.0, 1.0)], (4.0, 0.0)) == 0.0
+
+
+def test_at_convergence_is_the_mean_of_the_last_k_epochs():
+    rows = [{"Metrics/EpRet": str(v), "Metrics/EpCost": str(10 * v)} for v in range(20)]
+    rows[-1]["Metrics/EpRet"] = "nan"
+    ret, cost = at_convergence(rows, 4)
+    assert ret == pytest.approx(np.mean([16, 17, 18])) and cost == pytest.approx(np.mean([160, 170, 180, 190]))
+
+
+def test_plot_reads_our_runs_and_omnisafe_runs(tmp_path):
+    # an OmniSafe-shaped run: <algo>-{<env>}/seed-000-<time>/progress.csv, its own extra columns
+    for algo, seeds in (("PPOLag-{SafetyPointGoal1-v0}", 3), ("CPO-{SafetyPointGoal1-v0}", 2)):
+        for s in range(seeds):
+            d = tmp_path / "omni" / algo / f"seed-{s:03d}-2024-01-01"
+            d.mkdir(parents=True)
+            rng = np.random.default_rng(s)
+            with open(d / "progress.csv", "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(["Metrics/EpRet", "Metrics/EpCost", "Metrics/EpLen", "Train/Epoch", "TotalEnvSteps", "Loss/Loss_pi"])
+                for e in range(15):
+                    w.writerow([e + rng.normal(), 30 - e + rng.normal(), 1000, e, 2000 * (e + 1), 0.1])
+    md, paths = analyse(str(tmp_path / "omni"), last_k=5)
+    assert "PPOLag-{SafetyPointGoal1-v0}" in md and "| 3 |" in md
+    assert any(p.endswith(".png") for p in paths) and any(p.endswith(".svg") for p in paths)
+    rows = list(csv.DictReader(open(tmp_path / "omni" / "results.csv")))
+    assert {r["algorithm"] for r in rows} == {"PPOLag-{SafetyPointGoal1-v0}", "CPO-{SafetyPointGoal1-v0}"}
+
+
+def test_plot_of_a_sweep_writes_figures_and_table(tmp_path):
+    exp = write_exp(tmp_path / "e.yaml", {"ppo": {}, "ppo-lag": {}}, seeds=2, steps=768)
+    out = tmp_path / "out"
+    summary = run_sweep(load_experiment(exp), str(out), LocalBackend(2), echo=lambda *_: None)
+    assert len(summary["done"]) == 4
+    r = cli("plot", str(out), "--last-k", "2")
+    assert r.returncode == 0, r.stderr
+    for f in ("pareto-TurtleBot3Nav-v0.png", "pareto-TurtleBot3Nav-v0.svg", "curves-TurtleBot3Nav-v0.png",
+              "results.md", "results.csv"):
+        assert (out / f).exists(), f
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert {r["algorithm"] for r in rows} == {"ppo", "ppo-lag"} and all(r["seeds"] == "2" for r in rows)
+    assert all(r["cost_limit"] == "5" for r in rows)
+    assert cli("plot", str(tmp_path / "empty-nothing")).returncode == 2
