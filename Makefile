@@ -15,17 +15,20 @@ $(STAMP): pyproject.toml constraints.txt
 
 install: $(STAMP)
 
+# The paper's experiment in small: PPO, SM-PPO and Lagrangian PPO on TurtleBot3Nav-v0, 3 seeds,
+# then the Pareto figure, the learning curves and the table. Rerunning skips finished runs.
 demo: $(STAMP)
-	$(BIN)/python benchmarks/env_throughput.py --quick
-	$(BIN)/evosafe train --algo ppo --env TurtleBot3Nav-v0 --seed 0 --steps 300000 --run-dir demo-out/ppo --overwrite
-	$(BIN)/evosafe eval demo-out/ppo --episodes 16
-	$(BIN)/evosafe render demo-out/ppo --out demo-out/ppo-episode.gif
+	$(BIN)/evosafe sweep experiments/demo_turtlebot3.yaml --out demo-out/study --plot
+	$(BIN)/evosafe render demo-out/study/sm-ppo/TurtleBot3Nav-v0/seed-0 --out demo-out/sm-ppo-episode.gif
+	@echo "Pareto figure: demo-out/study/pareto-TurtleBot3Nav-v0.png (table: demo-out/study/results.md)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py
+	$(BIN)/python benchmarks/train_throughput.py
+	$(BIN)/python benchmarks/evolution_speed.py
 
 clean:
 	rm -rf $(VENV) demo-out .pytest_cache

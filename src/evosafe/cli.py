@@ -98,34 +98,22 @@ def cmd_envs(args) -> int:
 
 def cmd_preview(args) -> int:
     """Render one episode of an environment with a random or scripted policy."""
-    from .envs import make_env
+    from .envs import EVOSAFE_ENVS
+    from .evaluate import record_episode
 
-    opts = _env_options(args.env_options)
-    if args.env.startswith("Safety"):
-        opts.setdefault("render_mode", "rgb_array")
-        os.environ.setdefault("MUJOCO_GL", "egl")
     if args.steps < 1:
         raise EvosafeError(f"--steps must be >= 1, got {args.steps}")
-    env = make_env(args.env, num_envs=1, seed=args.seed, **opts)
-    try:
-        if args.policy == "goal-seeking" and not hasattr(env, "sim"):
-            raise EvosafeError("--policy goal-seeking needs TurtleBot3Nav-v0; use --policy random")
-        obs, _ = env.reset()
-        rng = np.random.default_rng(args.seed)
-        frames, ret, cost = [env.render(0)], 0.0, 0.0
-        for _ in range(args.steps):
-            if args.policy == "goal-seeking":
-                act = goal_seeking_action(obs, env.config)
-            else:
-                act = rng.uniform(env.single_action_space.low, env.single_action_space.high, (1,) + env.single_action_space.shape)
-            obs, r, c, term, trunc, info = env.step(act)
-            ret += float(r[0])
-            cost += float(c[0])
-            frames.append(env.render(0))
-            if term[0] or trunc[0]:
-                break
-    finally:
-        env.close()
+    if args.policy == "goal-seeking" and args.env not in EVOSAFE_ENVS:
+        raise EvosafeError("--policy goal-seeking needs TurtleBot3Nav-v0; use --policy random")
+    rng = np.random.default_rng(args.seed)
+
+    def policy(obs, env):
+        if args.policy == "goal-seeking":
+            return goal_seeking_action(obs, env.config)
+        space = env.single_action_space
+        return rng.uniform(space.low, space.high, (1,) + space.shape)
+
+    frames, ret, cost = record_episode(policy, args.env, _env_options(args.env_options), args.seed, args.steps)
     write_video(frames, args.out, args.fps)
     print(f"{args.env}: {len(frames) - 1} steps, return {ret:.3f}, cost {cost:.1f} -> {args.out}")
     return 0
@@ -330,13 +318,14 @@ def cmd_eval(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from .evaluate import load_agent, record_episode
+    from .evaluate import agent_policy, load_agent, record_episode
 
     agent, cfg = load_agent(args.run_dir)
     if args.steps < 1:
         raise EvosafeError(f"--steps must be >= 1, got {args.steps}")
     out = args.out or os.path.join(args.run_dir, "episode.gif")
-    frames, ret, cost = record_episode(agent, cfg.env, cfg.env_options, args.seed, args.steps, not args.stochastic)
+    act = agent_policy(agent, not args.stochastic, args.seed)
+    frames, ret, cost = record_episode(lambda obs, env: act(obs), cfg.env, cfg.env_options, args.seed, args.steps)
     write_video(frames, out, args.fps)
     print(f"{cfg.env}: {len(frames) - 1} steps, return {ret:.3f}, cost {cost:.1f} -> {out}")
     return 0

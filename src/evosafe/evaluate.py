@@ -33,7 +33,6 @@ def load_agent(run_dir: str):
     return agent, cfg
 
 
-@torch.inference_mode()
 def run_episodes(agent, env_id: str, env_options: dict, episodes: int, seed: int, deterministic: bool = True):
     """One episode in each of ``episodes`` batched sub-environments (seeds ``seed + i``).
 
@@ -43,16 +42,13 @@ def run_episodes(agent, env_id: str, env_options: dict, episodes: int, seed: int
     if episodes < 1:
         raise EvosafeError(f"--episodes must be >= 1, got {episodes}")
     env = make_env(env_id, num_envs=episodes, seed=seed, **env_options)
-    gen = torch.Generator().manual_seed(seed)
+    policy = agent_policy(agent, deterministic, seed)
     try:
         obs, _ = env.reset(seed=[seed + i for i in range(episodes)])
         ret, cost, length = np.zeros(episodes), np.zeros(episodes), np.zeros(episodes, dtype=np.int64)
         done = np.zeros(episodes, dtype=bool)
         while not done.all():
-            x = agent.obs_norm(torch.as_tensor(obs))
-            mean = agent.actor(x)
-            act = mean if deterministic else mean + agent.log_std.exp() * torch.randn(mean.shape, generator=gen)
-            obs, r, c, term, trunc, info = env.step(act.numpy())
+            obs, r, c, term, trunc, info = env.step(policy(obs))
             ended = (term | trunc) & ~done
             ret[ended] = info["episode_return"][ended]
             cost[ended] = info["episode_cost"][ended]
@@ -63,22 +59,32 @@ def run_episodes(agent, env_id: str, env_options: dict, episodes: int, seed: int
     return ret, cost, length
 
 
-@torch.inference_mode()
-def record_episode(agent, env_id: str, env_options: dict, seed: int, max_steps: int, deterministic: bool = True):
-    """Frames of one episode of the policy, with its return and cost."""
+def agent_policy(agent, deterministic: bool = True, seed: int = 0):
+    """``obs -> action`` of a trained agent: the mean action, or a sample."""
+    gen = torch.Generator().manual_seed(seed)
+
+    @torch.inference_mode()
+    def act(obs):
+        mean = agent.actor(agent.obs_norm(torch.as_tensor(obs)))
+        if not deterministic:
+            mean = mean + agent.log_std.exp() * torch.randn(mean.shape, generator=gen)
+        return mean.numpy()
+
+    return act
+
+
+def record_episode(policy, env_id: str, env_options: dict, seed: int, max_steps: int):
+    """Frames of one episode of ``policy`` (``obs -> action``), with its return and cost."""
     opts = dict(env_options)
     if env_id.startswith("Safety"):
-        os.environ.setdefault("MUJOCO_GL", "egl")
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless MuJoCo rendering
         opts.setdefault("render_mode", "rgb_array")
     env = make_env(env_id, num_envs=1, seed=seed, **opts)
-    gen = torch.Generator().manual_seed(seed)
     try:
         obs, _ = env.reset()
         frames, ret, cost = [env.render(0)], 0.0, 0.0
         for _ in range(max_steps):
-            mean = agent.actor(agent.obs_norm(torch.as_tensor(obs)))
-            act = mean if deterministic else mean + agent.log_std.exp() * torch.randn(mean.shape, generator=gen)
-            obs, r, c, term, trunc, _ = env.step(act.numpy())
+            obs, r, c, term, trunc, _ = env.step(policy(obs, env))
             ret += float(r[0])
             cost += float(c[0])
             frames.append(env.render(0))
