@@ -191,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
 # -- train / eval / render / export ------------------------------------------------------------
 
 def add_train_parser(sub) -> None:
-    from .config import ENV_PRESETS, FIELDS, TrainConfig
+    from .config import ALGO_PRESETS, ENV_PRESETS, FIELDS, TrainConfig
 
     t = sub.add_parser(
         "train", help="train an agent",
@@ -206,7 +206,7 @@ def add_train_parser(sub) -> None:
     defaults = TrainConfig()
     for name, f in FIELDS.items():
         default = getattr(defaults, name)
-        presets = [f"{env}: {p[name]}" for env, p in ENV_PRESETS.items() if name in p]
+        presets = [f"{key}: {p[name]}" for key, p in {**ENV_PRESETS, **ALGO_PRESETS}.items() if name in p]
         help_text = f.metadata["help"] + (f" ({'; '.join(presets)})" if presets else "")
         flag = "--" + name.replace("_", "-")
         kw = dict(dest=name, default=argparse.SUPPRESS, help=help_text + f" [default: {default}]")

@@ -28,7 +28,7 @@ def _f(default, help, **kw):
 @dataclass
 class TrainConfig:
     # -- what to run ------------------------------------------------------------------------
-    algo: str = _f("ppo", "algorithm (see `evosafe train --help` for the list)")
+    algo: str = _f("ppo", "algorithm: ppo, sm-ppo (PPO + safety-informed evolution), ppo-lag, cpo, ipo")
     env: str = _f("TurtleBot3Nav-v0", "environment id: TurtleBot3Nav-v0 or any Safety-Gymnasium id")
     seed: int = _f(0, "random seed of the run (network init, sampling, environments)")
     steps: int = _f(1_000_000, "total environment steps of training")
@@ -43,7 +43,8 @@ class TrainConfig:
     lam: float = _f(0.95, "GAE lambda for the reward advantage")
     lam_c: float = _f(0.95, "GAE lambda for the cost advantage")
     clip: float = _f(0.2, "PPO clip ratio")
-    target_kl: float = _f(0.02, "stop the update when the mean KL to the rollout policy exceeds this")
+    target_kl: float = _f(0.02, "PPO family: stop the update passes when the mean KL to the rollout policy exceeds "
+                          "this; cpo: the trust-region size")
     kl_early_stop: bool = _f(True, "stop the update passes early at target_kl")
     entropy_coef: float = _f(0.0, "entropy bonus coefficient")
     actor_lr: float = _f(3e-4, "policy learning rate (Adam, eps 1e-5)")
