@@ -1,9 +1,9 @@
 # The paper's experiment in small (`make demo`): PPO, SM-PPO and Lagrangian PPO on
-# TurtleBot3Nav-v0, 3 seeds, 600k steps each; about ten minutes on a 2-core machine.
+# TurtleBot3Nav-v0, 3 seeds, 1M steps each; about seven minutes on a 2-core machine.
 name: demo_turtlebot3
 env: TurtleBot3Nav-v0
 seeds: 3
-steps: 600000
+steps: 1000000
 common:
   cost_limit: 25.0
   tensorboard: false

@@ -198,7 +198,8 @@ def plot_pareto(groups, env, out_dir):
         if front:
             fx = [p[0] for p in front]
             fy = [p[1] for p in front]
-            ax.step(fx, fy, where="post", color="black", lw=1, ls="--", label="non-dominated front")
+            ax.step(fx, fy, where="post", color="black", lw=1, ls="--")
+            ax.scatter(fx, fy, marker="s", s=140, facecolors="none", edgecolors="black", label="non-dominated front")
     limits = {run["cost_limit"] for k in groups if k[0] == env for _, _, run in groups[k] if run["cost_limit"] is not None}
     for lim in limits:
         ax.axvline(lim, color="red", lw=0.8, ls=":", label=f"cost limit {lim:g}")
