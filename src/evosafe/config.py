@@ -75,6 +75,8 @@ class TrainConfig:
     ipo_penalty_max: float = _f(1.0, "ipo: cap of the penalty kappa / (d - J_C)")
     cg_iters: int = _f(15, "cpo: conjugate-gradient iterations")
     cg_damping: float = _f(0.1, "cpo: damping added to the Fisher-vector product")
+    fvp_fraction: float = _f(0.2, "cpo: share of the epoch's states the Fisher-vector products average over "
+                             "(every k-th state, as OpenAI Baselines' TRPO; 1: all)")
     line_search_steps: int = _f(20, "cpo: backtracking line-search steps")
     line_search_decay: float = _f(0.8, "cpo: step shrink factor of the line search")
     # -- the evolutionary step (SM-PPO; any algorithm with --evolve) ------------------------
@@ -131,6 +133,8 @@ class TrainConfig:
         for name in ["cg_iters", "line_search_steps", "pid_d_delay"]:
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise EvosafeError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if not 0 < self.fvp_fraction <= 1:
+            raise EvosafeError(f"fvp_fraction must lie in (0, 1], got {self.fvp_fraction!r}")
         if not 0 < self.line_search_decay < 1:
             raise EvosafeError(f"line_search_decay must lie in (0, 1), got {self.line_search_decay!r}")
         for name in ["lagrangian_init", "lambda_lr", "ipo_kappa", "ipo_penalty_max", "cg_damping", "cost_limit"]:

@@ -8,7 +8,8 @@ per-step cost surrogate), CPO solves
     max_x  g^T x    s.t.   c + b^T x <= 0,   1/2 x^T H x <= delta      (delta = target_kl)
 
 analytically through its dual. With ``q = g^T H^-1 g``, ``r = g^T H^-1 b``, ``s = b^T H^-1 b``
-(``H^-1 g`` and ``H^-1 b`` by conjugate gradient on Fisher-vector products):
+(``H^-1 g`` and ``H^-1 b`` by conjugate gradient on Fisher-vector products, averaged over a
+``fvp_fraction`` share of the epoch's states):
 
 * case 4, ``b ~ 0`` and feasible, and case 3, feasible with the constraint out of reach of the
   trust region (``B = 2 delta - c^2 / s < 0``): the plain natural-gradient step
@@ -137,7 +138,10 @@ class CPO(PPO):
         sur_r, sur_c = self.surrogates(data, adv_r, adv_c)
         g = parameters_to_vector(torch.autograd.grad(sur_r, params, retain_graph=True))
         b = parameters_to_vector(torch.autograd.grad(sur_c, params))
-        fvp = self.fisher_vector_product(obs, mean_old, log_std_old, cfg.cg_damping)
+        # the Fisher matrix is an average over states: every k-th state estimates it well and
+        # makes each of the 2 x cg_iters products k times cheaper
+        k = max(1, round(1 / cfg.fvp_fraction))
+        fvp = self.fisher_vector_product(obs[::k], mean_old[::k], log_std_old, cfg.cg_damping)
         xg = conjugate_gradient(fvp, g, cfg.cg_iters)
         xb = conjugate_gradient(fvp, b, cfg.cg_iters)
         q, r, s = float(g @ xg), float(g @ xb), float(b @ xb)
