@@ -1,7 +1,7 @@
 # Ablation of the mutation operator inside the same SUPE-RL loop on TurtleBot3Nav-v0:
 # safety-informed (the paper's), SM-G-ABS (sensitivity over ordinary rollout states) and plain
-# Gaussian mutation. Gaussian's mut_std 0.1 equals the safety operator's largest perturbation
-# (mut_std / lambda_max = 0.001 / 0.01), so the operators differ in where they perturb, not in how much.
+# Gaussian mutation. Gaussian's mut_std 0.02 equals the safety operator's largest perturbation
+# (mut_std / lambda_max = 0.0002 / 0.01), so the operators differ in where they perturb, not in how much.
 name: ablation_turtlebot3
 env: TurtleBot3Nav-v0
 seeds: 10
@@ -12,6 +12,6 @@ common:
 algorithms:
   sm-ppo: {}
   sm-g-abs: {algo: ppo, evolve: safe-abs}
-  gaussian: {algo: ppo, evolve: gaussian, mut_std: 0.1}
+  gaussian: {algo: ppo, evolve: gaussian, mut_std: 0.02}
 analysis:
   last_k: 10

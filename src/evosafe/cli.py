@@ -358,6 +358,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("evosafe: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into `head` and the like
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

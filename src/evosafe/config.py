@@ -83,7 +83,7 @@ class TrainConfig:
     evolve: str = _f("none", "mutation operator of the evolutionary step: none, safety (SM-PPO), safe-abs (SM-G-ABS), "
                      "gaussian; --algo sm-ppo means ppo with safety")
     population: int = _f(10, "mutated individuals per generation (the agent's copy is evaluated beside them)")
-    mut_std: float = _f(0.001, "std of the Gaussian draw G per weight (safety: delta = G / lambda)")
+    mut_std: float = _f(0.0002, "std of the Gaussian draw G per weight (safety: delta = G / lambda)")
     lambda_max: float = _f(0.01, "sensitivities <= lambda_max are replaced by lambda_max (caps 1/lambda)")
     sens_batch: int = _f(256, "states per sensitivity batch (sampled from the cost buffer)")
     eval_episodes: int = _f(5, "evaluation episodes per individual")
