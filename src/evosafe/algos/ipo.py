@@ -24,6 +24,7 @@ def ipo_penalty(ep_cost: float, cost_limit: float, kappa: float, penalty_max: fl
 
 class IPO(PPO):
     name = "ipo"
+    uses_cost_advantage = True
 
     def __init__(self, agent, cfg):
         super().__init__(agent, cfg)

@@ -86,6 +86,7 @@ class PIDLagrange:
 
 class PPOLag(PPO):
     name = "ppo-lag"
+    uses_cost_advantage = True
 
     def __init__(self, agent, cfg):
         super().__init__(agent, cfg)

@@ -36,6 +36,7 @@ def standardize(x: torch.Tensor) -> torch.Tensor:
 
 class PPO:
     name = "ppo"
+    uses_cost_advantage = False  # the penalised variants set this: PPO skips standardising A_C
 
     def __init__(self, agent, cfg):
         self.agent, self.cfg = agent, cfg
@@ -80,9 +81,11 @@ class PPO:
     def actor_loss(self, data, idx):
         """Clipped surrogate on :meth:`policy_advantage`, minus the entropy bonus."""
         cfg = self.cfg
-        adv_r, adv_c = data["adv_r"][idx], data["adv_c"][idx]
+        adv_r = data["adv_r"][idx]
+        adv_c = data["adv_c"][idx] if self.uses_cost_advantage else None
         if cfg.adv_norm:
-            adv_r, adv_c = standardize(adv_r), standardize(adv_c)
+            adv_r = standardize(adv_r)
+            adv_c = standardize(adv_c) if adv_c is not None else None
         logp = self.agent.log_prob(data["obs"][idx], data["actions"][idx])
         loss, _ = clipped_surrogate(logp, data["logp"][idx], self.policy_advantage(adv_r, adv_c), cfg.clip)
         entropy = self.agent.entropy()
