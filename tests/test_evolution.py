@@ -1,7 +1,6 @@
 """SM-PPO's evolutionary step: Equation 4, mutations, batched evaluation, selection, resume."""
 
 import csv
-import math
 import subprocess
 import sys
 

@@ -179,12 +179,12 @@ ENV_PRESETS = {
 ALGO_PRESETS = {"cpo": {"target_kl": 0.01}}
 
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
+_DEFAULTS = TrainConfig()
 
 
 def _coerce(name: str, value):
     """Check a value from YAML or the command line against the field's type."""
-    f = FIELDS[name]
-    default = TrainConfig().__getattribute__(name)
+    default = getattr(_DEFAULTS, name)
     if isinstance(default, bool):
         if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
             return value.lower() in ("true", "1", "yes")

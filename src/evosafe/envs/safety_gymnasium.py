@@ -113,7 +113,7 @@ def import_safety_gymnasium():
 
 
 def safety_gym_ids() -> list[str]:
-    sg = import_safety_gymnasium()
+    import_safety_gymnasium()
     from safety_gymnasium.utils.registration import safe_registry
 
     return sorted(k for k in safe_registry if k.startswith("Safety"))
