@@ -82,3 +82,26 @@ def test_return_scaler_divides_by_running_std_of_discounted_return():
         assert outs[k] == pytest.approx(1.0 / math.sqrt(np.var(rets[: k + 1]) + 1e-8), rel=1e-6)
     sc(np.array([1.0]), np.array([True]))  # the discounted return restarts after an episode ends
     assert sc.ret.item() == 0.0
+
+
+def test_twin_critic_is_two_independent_mlps():
+    from torch import nn
+
+    from evosafe.agent import TwinCritic
+
+    torch.manual_seed(0)
+    twin = TwinCritic([5, 8, 8, 1], "tanh")
+    x = torch.randn(7, 5)
+    v_r, v_c = twin(x)
+    for k, v in ((0, v_r), (1, v_c)):
+        layers = []
+        for i, (w, b) in enumerate(zip(twin.weights, twin.biases)):
+            lin = nn.Linear(w.shape[1], w.shape[2])
+            lin.weight.data.copy_(w[k].T)
+            lin.bias.data.copy_(b[k, 0])
+            layers += [lin, nn.Tanh()] if i < len(twin.weights) - 1 else [lin]
+        assert torch.allclose(nn.Sequential(*layers)(x)[:, 0], v, atol=1e-6)
+        w0 = twin.weights[0][k].T  # (out 8, in 5), orthogonal columns with gain sqrt(2), as nn.init gives
+        assert torch.allclose(w0.T @ w0, 2 * torch.eye(5), atol=1e-5)
+    v_r.sum().backward()
+    assert all(w.grad[1].abs().sum() == 0 for w in twin.weights)  # the cost critic shares nothing

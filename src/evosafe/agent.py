@@ -110,6 +110,38 @@ class ReturnScaler(nn.Module):
         return out
 
 
+class TwinCritic(nn.Module):
+    """The reward critic and the cost critic: two separate MLPs, evaluated as one.
+
+    Their weights are stacked on a leading dimension of 2 (index 0: reward, 1: cost) so that both
+    run as one batched matrix product per layer; each slice is initialised and trained exactly
+    like an ``nn.Linear`` stack of its own (orthogonal, gain sqrt 2 on hidden layers, 1 on the
+    output), they share nothing.
+    """
+
+    def __init__(self, sizes, activation: str):
+        super().__init__()
+        self.act = ACTIVATIONS[activation]()
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for i in range(len(sizes) - 1):
+            w = torch.empty(2, sizes[i], sizes[i + 1])
+            gain = 1.0 if i == len(sizes) - 2 else math.sqrt(2)
+            for k in range(2):  # (in, out) storage of an orthogonal (out, in) matrix
+                nn.init.orthogonal_(w[k].T, gain=gain)
+            self.weights.append(nn.Parameter(w))
+            self.biases.append(nn.Parameter(torch.zeros(2, 1, sizes[i + 1])))
+
+    def forward(self, obs_n: torch.Tensor):
+        x = obs_n.expand(2, *obs_n.shape)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = torch.baddbmm(b, x, w)
+            if i < last:
+                x = self.act(x)
+        return x[0, :, 0], x[1, :, 0]
+
+
 class Agent(nn.Module):
     """Policy ``pi(a|s) = N(f_theta(norm(s)), exp(log_std))`` with reward and cost critics."""
 
@@ -119,8 +151,7 @@ class Agent(nn.Module):
         self.obs_norm = ObsNormalizer(obs_dim, cfg.obs_clip, cfg.obs_normalize)
         self.actor = mlp([obs_dim, *h, act_dim], cfg.activation, out_gain=0.01)
         self.log_std = nn.Parameter(torch.full((act_dim,), math.log(cfg.init_std)))
-        self.reward_critic = mlp([obs_dim, *h, 1], cfg.activation, out_gain=1.0)
-        self.cost_critic = mlp([obs_dim, *h, 1], cfg.activation, out_gain=1.0)
+        self.critics = TwinCritic([obs_dim, *h, 1], cfg.activation)
         self.reward_scaler = ReturnScaler(num_envs, cfg.gamma, cfg.reward_normalize)
         self.cost_scaler = ReturnScaler(num_envs, cfg.cost_gamma, cfg.cost_normalize)
 
@@ -152,7 +183,8 @@ class Agent(nn.Module):
         return f
 
     def values(self, obs_n: torch.Tensor):
-        return self.reward_critic(obs_n).squeeze(-1), self.cost_critic(obs_n).squeeze(-1)
+        """``(V_R(s), V_C(s))``, the reward and the cost critic."""
+        return self.critics(obs_n)
 
     @torch.no_grad()
     def act_deterministic(self, obs: np.ndarray) -> np.ndarray:

@@ -41,7 +41,7 @@ class PPO:
     def __init__(self, agent, cfg):
         self.agent, self.cfg = agent, cfg
         self.actor_params = agent.actor_parameters()
-        self.critic_params = list(agent.reward_critic.parameters()) + list(agent.cost_critic.parameters())
+        self.critic_params = list(agent.critics.parameters())
         # One fused Adam with a group per network (the groups are disjoint, so this is exactly two
         # Adams): one kernel and one Python call per step instead of a loop over parameters.
         self.opt = torch.optim.Adam(
