@@ -31,6 +31,31 @@ def mlp(sizes, activation: str, out_gain: float) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def numpy_mlp(net: nn.Sequential, params: dict | None = None):
+    """``x -> net(x)`` in NumPy for a Linear/activation stack, with the weights laid out once.
+
+    ``params`` (name -> tensor) default to the network's own; stacked on a leading population
+    dimension ``P`` they give one batched product per layer, ``(P, E, in) -> (P, E, out)``.
+    """
+    params = params or {n: p.detach() for n, p in net.named_parameters()}
+    layers = []
+    for i, m in enumerate(net):
+        if isinstance(m, nn.Linear):
+            w, b = params[f"{i}.weight"].numpy(), params[f"{i}.bias"].numpy()
+            layers.append((np.ascontiguousarray(np.swapaxes(w, -1, -2)), b[:, None, :] if b.ndim == 2 else b))
+    hidden = [m for m in net if not isinstance(m, nn.Linear)]
+    act = np.tanh if not hidden or isinstance(hidden[0], nn.Tanh) else (lambda v: np.maximum(v, 0.0))
+
+    def f(x: np.ndarray) -> np.ndarray:
+        for k, (wt, b) in enumerate(layers):
+            x = np.matmul(x, wt) + b
+            if k < len(layers) - 1:
+                x = act(x)
+        return x
+
+    return f
+
+
 class RunningMeanStd(nn.Module):
     """Running mean and variance (Chan et al.'s parallel update), kept in float64 buffers.
 
@@ -169,18 +194,7 @@ class Agent(nn.Module):
 
     def numpy_actor(self):
         """A snapshot of ``f_theta`` as NumPy arrays, for stepping envs while the weights are fixed."""
-        layers = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
-                  for m in self.actor if isinstance(m, nn.Linear)]
-        act = np.tanh if isinstance(self.actor[1], nn.Tanh) else (lambda v: np.maximum(v, 0.0))
-
-        def f(x: np.ndarray) -> np.ndarray:
-            for i, (w, b) in enumerate(layers):
-                x = x @ w + b
-                if i < len(layers) - 1:
-                    x = act(x)
-            return x
-
-        return f
+        return numpy_mlp(self.actor)
 
     def values(self, obs_n: torch.Tensor):
         """``(V_R(s), V_C(s))``, the reward and the cost critic."""

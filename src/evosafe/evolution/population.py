@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from torch.func import functional_call, vmap
 
+from ..agent import numpy_mlp
 from ..envs import make_env
 from .sensitivity import is_plain_mlp
 
@@ -32,22 +33,7 @@ class PopulationEvaluator:
         """``x (P, E, obs) -> actions (P, E, act)`` for this population's stacked weights."""
         if not is_plain_mlp(self.actor):
             return lambda x: self._vmapped(params, torch.from_numpy(x)).numpy()
-        layers, act = [], None
-        for i, m in enumerate(self.actor):
-            if isinstance(m, torch.nn.Linear):
-                w = params[f"{i}.weight"].numpy()
-                layers.append((np.ascontiguousarray(w.transpose(0, 2, 1)), params[f"{i}.bias"].numpy()[:, None, :]))
-            elif act is None:
-                act = np.tanh if isinstance(m, torch.nn.Tanh) else (lambda v: np.maximum(v, 0.0))
-
-        def f(x):
-            for k, (wt, b) in enumerate(layers):
-                x = np.matmul(x, wt) + b
-                if k < len(layers) - 1:
-                    x = act(x)
-            return x
-
-        return f
+        return numpy_mlp(self.actor, params)
 
     @torch.inference_mode()
     def evaluate(self, params: dict, obs_norm, seed: int, log_std=None, generator=None):
