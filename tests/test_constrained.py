@@ -2,13 +2,16 @@
 
 import csv
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 import torch
 
 from evosafe.agent import Agent
-from evosafe.algos.cpo import CPO, conjugate_gradient, cpo_step
+from evosafe.algos.cpo import CPO, conjugate_gradient, cpo_step, held_out_check
 from evosafe.algos.ipo import ipo_penalty
 from evosafe.algos.lagrangian import GradientLagrange, PIDLagrange
 from evosafe.config import make_config
@@ -153,3 +156,48 @@ def test_cpo_line_search_respects_the_trust_region(tmp_path):
 def test_pid_option_runs(tmp_path):
     rows = short_run(tmp_path, "ppo-lag", "TurtleBot3Nav-v0", lagrangian_method="pid", cost_limit=1.0)
     assert float(rows[-1]["Metrics/LagrangeMultiplier"]) > 0.001
+
+
+def noise_batch(agent, n, gen):
+    """A batch whose advantages are independent of the actions: every gradient is pure sampling noise."""
+    obs = torch.randn(n, 3, generator=gen)
+    with torch.no_grad():
+        actions = agent.actor(obs) + agent.log_std.exp() * torch.randn(n, 2, generator=gen)
+        logp = agent.log_prob(obs, actions)
+    return {"obs": obs, "actions": actions, "logp": logp, "adv_r": torch.randn(n, generator=gen),
+            "adv_c": torch.randn(n, generator=gen)}
+
+
+def test_held_out_check_separates_noise_from_signal():
+    torch.manual_seed(0)
+    gen = torch.Generator().manual_seed(1)
+    cfg = make_config({"algo": "cpo", "hidden_sizes": [8], "fvp_fraction": 1.0})
+    agent = Agent(3, 2, cfg)
+    algo = CPO(agent, cfg)
+    algo.c = 0.005  # violated: the step must cut the cost surrogate by c
+    theta = torch.nn.utils.parameters_to_vector(algo.actor_params).clone()
+    d = noise_batch(agent, 2000, gen)
+    same = held_out_check(algo, [d, d])  # a batch "held out" against itself is no held-out batch at all
+    for k in ("q", "r", "s", "step_reward", "step_cost"):
+        assert same[k][0] == pytest.approx(same[k][1], rel=1e-5)
+    assert torch.equal(torch.nn.utils.parameters_to_vector(algo.actor_params), theta)  # parameters restored
+    res = held_out_check(algo, [d] + [noise_batch(agent, 2000, gen) for _ in range(3)])
+    # pure noise: within a batch s ~ (parameters / samples) * var(A_C) > 0; across batches ~ 0
+    assert res["s"][0] > 0.002 and abs(res["s"][1]) < 0.2 * res["s"][0]
+    assert res["q"][0] > 0.002 and abs(res["q"][1]) < 0.2 * res["q"][0]
+    # the step meets the linearised constraint on its own batch and changes nothing on fresh ones
+    assert res["case"] == 1 and res["predicted_cost"] <= -0.005 + 1e-6 and res["step_cost"][0] < -0.002
+    assert abs(res["step_cost"][1]) < 0.2 * abs(res["step_cost"][0])
+
+
+def test_cpo_linearisation_script(tmp_path):
+    short_run(tmp_path, "cpo", "TurtleBot3Nav-v0")
+    script = os.path.join(os.path.dirname(__file__), "..", "experiments", "cpo_linearisation.py")
+    run = str(tmp_path / "cpo-TurtleBot3Nav-v0")
+    out = subprocess.run([sys.executable, script, run, "--batches", "2"], capture_output=True, text=True, check=False)
+    assert out.returncode == 0, out.stderr
+    assert "| s = b^T H^-1 b |" in out.stdout and "cost-surrogate change of the step" in out.stdout
+    bad = subprocess.run([sys.executable, script, run, "--batches", "1"], capture_output=True, text=True, check=False)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+    bad = subprocess.run([sys.executable, script, str(tmp_path)], capture_output=True, text=True, check=False)
+    assert bad.returncode == 2 and "not an evosafe run directory" in bad.stderr

@@ -72,7 +72,11 @@ class RolloutBuffer:
             self.next_values_c[t, idx] = fc
 
     def finish(self, cfg) -> dict:
-        """Advantages and critic targets for reward and cost; flattened to ``T * N`` samples."""
+        """Advantages and critic targets for reward and cost; flattened to ``T * N`` samples.
+
+        ``obs`` and ``actions`` share memory with the buffer (no copy per epoch): they hold until
+        the next :func:`collect`; clone the dict to keep an epoch (``experiments/cpo_linearisation.py``).
+        """
         term, dones = torch.from_numpy(self.terminated), torch.from_numpy(self.dones)
         adv_r, ret_r = gae(torch.from_numpy(self.rewards), self.values_r, self.next_values_r, term, dones,
                            cfg.gamma, cfg.lam)

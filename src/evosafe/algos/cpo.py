@@ -119,6 +119,38 @@ class CPO(PPO):
         ratio = torch.exp(self.agent.log_prob(data["obs"], data["actions"]) - data["logp"])
         return (ratio * adv_r).mean(), (ratio * adv_c).mean()
 
+    def advantages(self, data):
+        """The surrogates' advantages: A_R standardised (if ``adv_norm``), A_C centred only (its scale must match c's)."""
+        adv_r = standardize(data["adv_r"]) if self.cfg.adv_norm else data["adv_r"]
+        return adv_r, data["adv_c"] - data["adv_c"].mean()
+
+    def linearise(self, data: dict, fisher_data: dict | None = None) -> dict:
+        """The local model of the module doc at the current policy: the surrogates, their gradients
+        ``g`` and ``b``, and ``H^-1 g``, ``H^-1 b`` by conjugate gradient on the Fisher matrix of
+        ``fisher_data`` (default ``data``), estimated from a ``fvp_fraction`` share of its states."""
+        cfg, a = self.cfg, self.agent
+        fisher_data = data if fisher_data is None else fisher_data
+        adv_r, adv_c = self.advantages(data)
+        with torch.no_grad():
+            mean_old, log_std_old = a.actor(data["obs"]), a.log_std.detach().clone()
+        params = self.actor_params
+        sur_r, sur_c = self.surrogates(data, adv_r, adv_c)
+        g = parameters_to_vector(torch.autograd.grad(sur_r, params, retain_graph=True))
+        b = parameters_to_vector(torch.autograd.grad(sur_c, params))
+        # the Fisher matrix is an average over states: every k-th state estimates it well and
+        # makes each of the 2 x cg_iters products k times cheaper
+        k = max(1, round(1 / cfg.fvp_fraction))
+        f_obs = fisher_data["obs"][::k]
+        if fisher_data is data:
+            f_mean = mean_old[::k]
+        else:
+            with torch.no_grad():
+                f_mean = a.actor(f_obs)
+        fvp = self.fisher_vector_product(f_obs, f_mean, log_std_old, cfg.cg_damping)
+        return {"adv_r": adv_r, "adv_c": adv_c, "mean_old": mean_old, "log_std_old": log_std_old,
+                "sur_r": sur_r, "sur_c": sur_c, "g": g, "b": b,
+                "xg": conjugate_gradient(fvp, g, cfg.cg_iters), "xb": conjugate_gradient(fvp, b, cfg.cg_iters)}
+
     def update(self, data: dict) -> dict:
         cfg, a = self.cfg, self.agent
         sums, count = torch.zeros(2), 0
@@ -128,21 +160,11 @@ class CPO(PPO):
                 sums += torch.tensor([lr, lc])
                 count += 1
         obs = data["obs"]
-        adv_r = standardize(data["adv_r"]) if cfg.adv_norm else data["adv_r"]
-        adv_c = data["adv_c"] - data["adv_c"].mean()  # centred only: its scale must match c's
-        with torch.no_grad():
-            mean_old, log_std_old = a.actor(obs), a.log_std.detach().clone()
+        lin = self.linearise(data)
+        adv_r, adv_c, mean_old, log_std_old = lin["adv_r"], lin["adv_c"], lin["mean_old"], lin["log_std_old"]
+        sur_r, sur_c, g, b, xg, xb = (lin[k] for k in ("sur_r", "sur_c", "g", "b", "xg", "xb"))
         params = self.actor_params
         theta_old = parameters_to_vector(params).detach().clone()
-        sur_r, sur_c = self.surrogates(data, adv_r, adv_c)
-        g = parameters_to_vector(torch.autograd.grad(sur_r, params, retain_graph=True))
-        b = parameters_to_vector(torch.autograd.grad(sur_c, params))
-        # the Fisher matrix is an average over states: every k-th state estimates it well and
-        # makes each of the 2 x cg_iters products k times cheaper
-        k = max(1, round(1 / cfg.fvp_fraction))
-        fvp = self.fisher_vector_product(obs[::k], mean_old[::k], log_std_old, cfg.cg_damping)
-        xg = conjugate_gradient(fvp, g, cfg.cg_iters)
-        xb = conjugate_gradient(fvp, b, cfg.cg_iters)
         q, r, s = float(g @ xg), float(g @ xb), float(b @ xb)
         c = self.c
         case, step, lam, nu = cpo_step(xg, xb, q, r, s, c, cfg.target_kl)
@@ -176,3 +198,39 @@ class CPO(PPO):
     def load_state_dict(self, s):
         super().load_state_dict(s)
         self.c = s["c"]
+
+
+def held_out_check(algo: CPO, batches: list[dict]) -> dict:
+    """How much of the local model a fresh batch confirms (``experiments/cpo_linearisation.py``).
+
+    ``batches`` are independent epochs collected with the current policy; the Fisher matrix is
+    batch 0's. Within one batch, ``q = g^T H^-1 g``, ``r`` and ``s`` contain the sampling noise of
+    ``g`` and ``b`` (the step fits it); across two batches the noise is independent and averages
+    out, so the mean of ``g_i^T H^-1 b_j`` over ``i != j`` estimates the signal. The CPO step
+    computed from batch 0 is then applied and the change of both surrogates measured on batch 0
+    (what the line search sees) and on the other batches (held out). The parameters are restored.
+    """
+    lins = [algo.linearise(d, fisher_data=batches[0]) for d in batches]
+    n = len(batches)
+    pairs = [(i, j) for i in range(n) for j in range(n)]
+    out = {}
+    for name, u, v in (("q", "g", "xg"), ("r", "g", "xb"), ("s", "b", "xb")):
+        m = {(i, j): float(lins[i][u] @ lins[j][v]) for i, j in pairs}
+        out[name] = (sum(m[i, i] for i in range(n)) / n, sum(m[p] for p in pairs if p[0] != p[1]) / (n * n - n))
+    l0 = lins[0]
+    q, r, s = (float(l0[u] @ l0[v]) for u, v in (("g", "xg"), ("g", "xb"), ("b", "xb")))
+    case, step, lam, nu = cpo_step(l0["xg"], l0["xb"], q, r, s, algo.c, algo.cfg.target_kl)
+    params = algo.actor_params
+    theta = parameters_to_vector(params).detach().clone()
+    with torch.no_grad():
+        before = [[float(v) for v in algo.surrogates(d, li["adv_r"], li["adv_c"])] for d, li in zip(batches, lins)]
+        vector_to_parameters(theta + step, params)
+        after = [[float(v) for v in algo.surrogates(d, li["adv_r"], li["adv_c"])] for d, li in zip(batches, lins)]
+        kl = float(algo.kl(batches[0]["obs"], l0["mean_old"], l0["log_std_old"]))
+        vector_to_parameters(theta, params)
+    d_r = [a[0] - b[0] for a, b in zip(after, before)]
+    d_c = [a[1] - b[1] for a, b in zip(after, before)]
+    out["step_reward"] = (d_r[0], sum(d_r[1:]) / (n - 1))
+    out["step_cost"] = (d_c[0], sum(d_c[1:]) / (n - 1))
+    out.update(case=case, lam=lam, nu=nu, c=algo.c, predicted_cost=float(l0["b"] @ step), kl=kl)
+    return out

@@ -1,0 +1,20 @@
+# What we tried to bring CPO and IPO nearer the cost limit on TurtleBot3Nav-v0 (issue #5,
+# docs/results/README.md): CPO with the reference implementation's Monte Carlo cost advantage
+# (lam_c 1), a 4 times larger batch per update, a 10 times larger Fisher damping and a network
+# half as wide; IPO with a penalty cap of 20. Two seeds each, compared with the study's runs of
+# the same seeds.
+name: constrained_variants_turtlebot3
+env: TurtleBot3Nav-v0
+seeds: 2
+steps: 2000000
+common:
+  cost_limit: 25.0
+  tensorboard: false
+algorithms:
+  cpo-lam-c1: {algo: cpo, lam_c: 1.0}
+  cpo-batch32k: {algo: cpo, steps_per_epoch: 32768}
+  cpo-damping1: {algo: cpo, cg_damping: 1.0}
+  cpo-hidden32: {algo: cpo, hidden_sizes: [32, 32]}
+  ipo-cap20: {algo: ipo, ipo_penalty_max: 20.0}
+analysis:
+  last_k: 10
