@@ -195,3 +195,28 @@ def test_plot_of_a_sweep_writes_figures_and_table(tmp_path):
     assert "Difference from ppo" in md and "| TurtleBot3Nav-v0 | ppo-lag |" in md.split("Difference from ppo")[1]
     bad = cli("plot", str(out), "--algos", "ppo,cpo")
     assert bad.returncode == 2 and "no runs of cpo" in bad.stderr
+
+
+def test_baselines_study_script(tmp_path):
+    """The #5 study script end to end on one short run: the table, then a rerun that reuses it."""
+    import importlib.util
+
+    script = os.path.join(os.path.dirname(__file__), "..", "experiments", "baselines_turtlebot3.py")
+    spec = importlib.util.spec_from_file_location("baselines_study", script)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    costs = np.array([0.0] * 18 + [10.0, 90.0])
+    assert mod.worst_share(costs) == pytest.approx(1.0)  # the costliest 2 of 20 carry all of it
+    assert mod.worst_share(np.array([1.0] * 10)) == pytest.approx(0.1)
+    assert mod.worst_share(np.zeros(5)) == 0.0
+    args = [sys.executable, script, "--steps", "32768", "--algos", "ppo", "--out", str(tmp_path), "--eval-episodes", "3"]
+    first = subprocess.run(args, capture_output=True, text=True, check=False)
+    assert first.returncode == 0, first.stderr
+    row = next(line for line in first.stdout.splitlines() if line.startswith("| ppo |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[3] in ("0/1", "1/1") and cells[-1].endswith(" s") and float(cells[2]) >= 0
+    again = subprocess.run(args, capture_output=True, text=True, check=False)
+    assert again.returncode == 0 and "reusing the finished run" in again.stderr
+    assert next(line for line in again.stdout.splitlines() if line.startswith("| ppo |")).endswith("| reused |")
+    changed = subprocess.run(args + ["--cost-limit", "30"], capture_output=True, text=True, check=False)
+    assert changed.returncode == 0 and "reusing" not in changed.stderr  # another limit: trained again
