@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from evosafe import checkpoint as ckpt
-from evosafe.evaluate import load_agent, run_episodes
+from evosafe.evaluate import costliest_share, load_agent, run_episodes
 from evosafe.trainer import checkpoint_path
 
 ALGOS = ["ppo", "ppo-lag", "cpo", "ipo"]
@@ -82,13 +82,6 @@ def last_epochs(run: str, n: int = 10) -> tuple[float, float]:
     return float(np.nanmean(ret)), float(np.nanmean(cost))
 
 
-def worst_share(costs: np.ndarray, frac: float = 0.1) -> float:
-    """Share of the total cost incurred by the costliest ``frac`` of the episodes."""
-    total = costs.sum()
-    k = max(1, round(frac * len(costs)))
-    return float(np.sort(costs)[::-1][:k].sum() / total) if total > 0 else 0.0
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=1_000_000)
@@ -123,7 +116,7 @@ def main():
         wall_txt = f"{np.mean(wall):.0f} s" if wall else "reused"
         rng = f" [{costs.min():.1f}, {costs.max():.1f}]" if len(costs) > 1 else ""
         print(f"| {algo} | {rets.mean():.2f} | {costs.mean():.1f}{rng} | {int((costs <= args.cost_limit).sum())}/"
-              f"{len(costs)} | {ev.mean():.1f} | {np.median(ev):.0f} | {worst_share(ev):.0%} | {wall_txt} |")
+              f"{len(costs)} | {ev.mean():.1f} | {np.median(ev):.0f} | {costliest_share(ev):.0%} | {wall_txt} |")
     return 0
 
 

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The runs behind docs/results/: the paper's TurtleBot3 study (5 algorithms x 10 seeds), the
 # mutation-operator ablation and an SM-PPO evaluation variant (both sharing the study's SM-PPO
-# runs), a small DoggoGoal1 study and IPO with a higher penalty cap, at the budget one 2-core machine allows in a session,
-# then the tables and figures. Restartable: a second call skips finished runs and resumes
+# runs), a small DoggoGoal1 study, IPO with a higher penalty cap, the CPO/IPO variants and
+# diagnostics of issue #5 and the 6M-step baselines study, at the budget one 2-core machine
+# allows in a session, then the tables and figures. Restartable: a second call skips finished runs and resumes
 # interrupted ones.
 #
 #     bash experiments/results.sh                      # TB3_STEPS=2000000 (the yaml's budget)
@@ -10,6 +11,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EVO=${EVO:-.venv/bin/evosafe}
+PY=${PY:-.venv/bin/python}
 TB3_STEPS=${TB3_STEPS:-2000000}
 DOGGO_STEPS=${DOGGO_STEPS:-100000}
 RUNS=${RUNS:-runs/results}
@@ -28,3 +30,17 @@ $EVO plot "$RUNS/turtlebot3" --algos ppo,sm-ppo,sm-ppo-eval20-stochastic --out "
 
 $EVO sweep experiments/ipo_cap_turtlebot3.yaml --steps "$TB3_STEPS" --out "$RUNS/turtlebot3"
 $EVO plot "$RUNS/turtlebot3" --algos ppo,ipo,ipo-cap5,ppo-lag --out "$OUT/ipo_cap_turtlebot3"
+
+# issue #5: why CPO and IPO stay above the limit
+$PY experiments/cost_tail.py "$RUNS/turtlebot3" --algos ppo,sm-ppo,ppo-lag,cpo,ipo > "$OUT/cost_tail_turtlebot3.md"
+$EVO sweep experiments/constrained_variants_turtlebot3.yaml --steps "$TB3_STEPS" --out "$RUNS/turtlebot3"
+for steps in 500000 1000000; do
+  [ -f "$RUNS/cpo-stages/$steps/checkpoints/latest.pt" ] ||
+    $EVO train --algo cpo --seed 0 --steps $steps --run-dir "$RUNS/cpo-stages/$steps" --overwrite --no-progress
+done
+for run in "$RUNS/cpo-stages/500000" "$RUNS/cpo-stages/1000000" "$RUNS"/turtlebot3/cpo/TurtleBot3Nav-v0/seed-{0,1}; do
+  $PY experiments/cpo_linearisation.py "$run"
+  echo
+done > "$OUT/cpo_linearisation.md"
+$PY experiments/baselines_turtlebot3.py --steps 6000000 --seeds 0 1 2 --jobs 2 --out "$RUNS/baselines-study-6m" \
+  > "$OUT/baselines_turtlebot3_6m.md"

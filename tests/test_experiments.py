@@ -199,16 +199,13 @@ def test_plot_of_a_sweep_writes_figures_and_table(tmp_path):
 
 def test_baselines_study_script(tmp_path):
     """The #5 study script end to end on one short run: the table, then a rerun that reuses it."""
-    import importlib.util
-
     script = os.path.join(os.path.dirname(__file__), "..", "experiments", "baselines_turtlebot3.py")
-    spec = importlib.util.spec_from_file_location("baselines_study", script)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    costs = np.array([0.0] * 18 + [10.0, 90.0])
-    assert mod.worst_share(costs) == pytest.approx(1.0)  # the costliest 2 of 20 carry all of it
-    assert mod.worst_share(np.array([1.0] * 10)) == pytest.approx(0.1)
-    assert mod.worst_share(np.zeros(5)) == 0.0
+    from evosafe.evaluate import costliest_share
+
+    assert costliest_share(np.array([0.0] * 18 + [10.0, 90.0])) == pytest.approx(1.0)  # 2 of 20 carry it all
+    assert costliest_share(np.array([0.0] * 17 + [5.0, 15.0, 80.0])) == pytest.approx(0.95)  # (80 + 15) / 100
+    assert costliest_share(np.array([1.0] * 10)) == pytest.approx(0.1)
+    assert costliest_share(np.zeros(5)) == 0.0
     args = [sys.executable, script, "--steps", "32768", "--algos", "ppo", "--out", str(tmp_path), "--eval-episodes", "3"]
     first = subprocess.run(args, capture_output=True, text=True, check=False)
     assert first.returncode == 0, first.stderr
@@ -220,3 +217,28 @@ def test_baselines_study_script(tmp_path):
     assert next(line for line in again.stdout.splitlines() if line.startswith("| ppo |")).endswith("| reused |")
     changed = subprocess.run(args + ["--cost-limit", "30"], capture_output=True, text=True, check=False)
     assert changed.returncode == 0 and "reusing" not in changed.stderr  # another limit: trained again
+
+
+def test_cost_tail_script(tmp_path):
+    """One row per algorithm of a sweep folder, its figures those of the runs' own evaluation."""
+    from evosafe.evaluate import costliest_share, load_agent, run_episodes
+
+    exp = write_exp(tmp_path / "exp.yaml", {"ppo": {}, "ppo-lag": {}}, seeds=2, steps=512)
+    out = tmp_path / "sweep"
+    assert cli("sweep", exp, "--out", str(out)).returncode == 0
+    script = os.path.join(os.path.dirname(__file__), "..", "experiments", "cost_tail.py")
+    res = subprocess.run([sys.executable, script, str(out), "--algos", "ppo,ppo-lag", "--episodes", "3", "--stuck", "10"],
+                         capture_output=True, text=True, check=False)
+    assert res.returncode == 0, res.stderr
+    rows = {r.split("|")[1].strip(): [c.strip() for c in r.strip("|").split("|")]
+            for r in res.stdout.splitlines() if r.startswith("| ppo")}
+    costs = []
+    for seed in (0, 1):
+        agent, cfg = load_agent(str(out / "ppo-lag" / "TurtleBot3Nav-v0" / f"seed-{seed}"))
+        costs.append(run_episodes(agent, cfg.env, cfg.env_options, 3, 10_000, deterministic=False)[1])
+    c = np.concatenate(costs)
+    assert rows["ppo-lag"][1:] == ["2", f"{c.mean():.1f}", f"{np.median(c):.0f}", f"{costliest_share(c):.0%}",
+                                   f"{np.mean(c >= 10):.1%}"]
+    assert set(rows) == {"ppo", "ppo-lag"}
+    bad = subprocess.run([sys.executable, script, str(out), "--algos", "cpo"], capture_output=True, text=True, check=False)
+    assert bad.returncode == 2 and "no runs of cpo" in bad.stderr

@@ -59,6 +59,18 @@ def run_episodes(agent, env_id: str, env_options: dict, episodes: int, seed: int
     return ret, cost, length
 
 
+def costliest_share(costs: np.ndarray, frac: float = 0.1) -> float:
+    """Share of the total cost incurred by the costliest ``frac`` of the episodes (0 if none cost).
+
+    On TurtleBot3Nav-v0 the mean episodic cost is mostly a few episodes in which the robot stays
+    pressed against an obstacle; this says how much (``experiments/baselines_turtlebot3.py``).
+    """
+    costs = np.asarray(costs, dtype=float)
+    total = costs.sum()
+    k = max(1, round(frac * len(costs)))
+    return float(np.sort(costs)[::-1][:k].sum() / total) if total > 0 else 0.0
+
+
 def agent_policy(agent, deterministic: bool = True, seed: int = 0):
     """``obs -> action`` of a trained agent: the mean action, or a sample."""
     gen = torch.Generator().manual_seed(seed)
