@@ -42,5 +42,5 @@ for run in "$RUNS/cpo-stages/500000" "$RUNS/cpo-stages/1000000" "$RUNS"/turtlebo
   $PY experiments/cpo_linearisation.py "$run"
   echo
 done > "$OUT/cpo_linearisation.md"
-$PY experiments/baselines_turtlebot3.py --steps 6000000 --seeds 0 1 2 --jobs 2 --out "$RUNS/baselines-study-6m" \
+$PY experiments/baselines_turtlebot3.py --steps 6000000 --seeds 0 1 2 3 4 --jobs 2 --out "$RUNS/baselines-study-6m" \
   > "$OUT/baselines_turtlebot3_6m.md"
