@@ -212,11 +212,11 @@ def test_baselines_study_script(tmp_path):
     row = next(line for line in first.stdout.splitlines() if line.startswith("| ppo |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[3] in ("0/1", "1/1") and cells[-1].endswith(" s") and float(cells[2]) >= 0
+    assert (tmp_path / "ppo" / "TurtleBot3Nav-v0" / "seed-0" / "progress.csv").exists()  # a sweep's layout
     again = subprocess.run(args, capture_output=True, text=True, check=False)
-    assert again.returncode == 0 and "reusing the finished run" in again.stderr
-    assert next(line for line in again.stdout.splitlines() if line.startswith("| ppo |")).endswith("| reused |")
+    assert again.returncode == 0 and "0 runs to do" in again.stderr and again.stdout == first.stdout  # reused
     changed = subprocess.run(args + ["--cost-limit", "30"], capture_output=True, text=True, check=False)
-    assert changed.returncode == 0 and "reusing" not in changed.stderr  # another limit: trained again
+    assert changed.returncode == 2 and "choose another --out" in changed.stderr  # not taken for a run of limit 30
 
 
 def test_cost_tail_script(tmp_path):
