@@ -29,7 +29,8 @@ import numpy as np
 
 from evosafe import checkpoint as ckpt
 from evosafe.errors import EvosafeError
-from evosafe.evaluate import costliest_share, load_agent, run_episodes
+from evosafe.evaluate import costliest_share, sampled_costs
+from evosafe.experiments.analysis import at_convergence
 from evosafe.experiments.spec import Experiment
 from evosafe.experiments.sweep import LocalBackend, run_sweep
 from evosafe.trainer import checkpoint_path
@@ -61,14 +62,13 @@ def sweep(args) -> dict:
 
 
 def last_epochs(run: str, n: int = 10) -> tuple[float, float, float]:
-    """Return and cost over the last ``n`` epochs, and the run's training time (``Time/Total``)."""
+    """Return and cost at convergence (last ``n`` epochs), and the run's training time (``Time/Total``)."""
     with open(os.path.join(run, "progress.csv")) as f:
         rows = list(csv.DictReader(f))
-    ret = [float(r["Metrics/EpRet"]) for r in rows[-n:]]
-    cost = [float(r["Metrics/EpCost"]) for r in rows[-n:]]
-    if all(np.isnan(ret)):
+    ret, cost = at_convergence(rows, n)
+    if np.isnan(ret):
         raise EvosafeError(f"no episode ended in {run}; give the study more --steps")
-    return float(np.nanmean(ret)), float(np.nanmean(cost)), float(rows[-1]["Time/Total"])
+    return ret, cost, float(rows[-1]["Time/Total"])
 
 
 def main():
@@ -99,11 +99,7 @@ def main():
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for algo in args.algos:
         rets, costs, times = (np.array([fig[algo, s][i] for s in args.seeds]) for i in range(3))
-        ev = []
-        for s in args.seeds:
-            agent, cfg = load_agent(runs[algo, s])
-            ev.append(run_episodes(agent, cfg.env, cfg.env_options, args.eval_episodes, 10_000, deterministic=False)[1])
-        ev = np.concatenate(ev)
+        ev = sampled_costs([runs[algo, s] for s in args.seeds], args.eval_episodes)
         rng = f" [{costs.min():.1f}, {costs.max():.1f}]" if len(costs) > 1 else ""
         print(f"| {algo} | {rets.mean():.2f} | {costs.mean():.1f}{rng} | {int((costs <= args.cost_limit).sum())}/"
               f"{len(costs)} | {ev.mean():.1f} | {np.median(ev):.0f} | {costliest_share(ev):.0%} | {times.mean():.0f} s |")

@@ -18,7 +18,7 @@ import sys
 
 import numpy as np
 
-from evosafe.evaluate import costliest_share, load_agent, run_episodes
+from evosafe.evaluate import costliest_share, sampled_costs
 
 
 def main(argv=None) -> int:
@@ -41,12 +41,8 @@ def main(argv=None) -> int:
     print(f"| algorithm | seeds | mean episode cost | median | costliest 10 % of episodes carry | episodes costing >= {args.stuck:g} |")
     print("|---|---:|---:|---:|---:|---:|")
     for algo in algos:
-        costs = []
-        for run in runs[algo]:
-            agent, cfg = load_agent(run)
-            costs.append(run_episodes(agent, cfg.env, cfg.env_options, args.episodes, args.seed, deterministic=False)[1])
-        c = np.concatenate(costs)
-        print(f"| {algo} | {len(costs)} | {c.mean():.1f} | {np.median(c):.0f} | {costliest_share(c):.0%} | "
+        c = sampled_costs(runs[algo], args.episodes, args.seed)
+        print(f"| {algo} | {len(runs[algo])} | {c.mean():.1f} | {np.median(c):.0f} | {costliest_share(c):.0%} | "
               f"{np.mean(c >= args.stuck):.1%} |")
     return 0
 

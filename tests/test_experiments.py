@@ -232,7 +232,7 @@ def test_cost_tail_script(tmp_path):
     assert res.returncode == 0, res.stderr
     rows = {r.split("|")[1].strip(): [c.strip() for c in r.strip("|").split("|")]
             for r in res.stdout.splitlines() if r.startswith("| ppo")}
-    costs = []
+    costs = []  # the figures from the evaluation itself, one run at a time
     for seed in (0, 1):
         agent, cfg = load_agent(str(out / "ppo-lag" / "TurtleBot3Nav-v0" / f"seed-{seed}"))
         costs.append(run_episodes(agent, cfg.env, cfg.env_options, 3, 10_000, deterministic=False)[1])

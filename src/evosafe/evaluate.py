@@ -71,6 +71,16 @@ def costliest_share(costs: np.ndarray, frac: float = 0.1) -> float:
     return float(np.sort(costs)[::-1][:k].sum() / total) if total > 0 else 0.0
 
 
+def sampled_costs(run_dirs, episodes: int, seed: int = 10_000) -> np.ndarray:
+    """Episodic costs of the final policies of ``run_dirs`` with sampled actions (the policy a
+    cost limit is on), ``episodes`` each from episode seed ``seed``, concatenated."""
+    out = []
+    for run in run_dirs:
+        agent, cfg = load_agent(run)
+        out.append(run_episodes(agent, cfg.env, cfg.env_options, episodes, seed, deterministic=False)[1])
+    return np.concatenate(out)
+
+
 def agent_policy(agent, deterministic: bool = True, seed: int = 0):
     """``obs -> action`` of a trained agent: the mean action, or a sample."""
     gen = torch.Generator().manual_seed(seed)
