@@ -166,16 +166,29 @@ def build_parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", help="run every combination of an experiment file (restartable)")
     sw.add_argument("experiment", help="experiment YAML (see experiments/)")
     sw.add_argument("--out", default="", help="experiment folder (default: runs/<experiment name>)")
-    sw.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes or Ray (default: %(default)s)")
-    sw.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local: runs at a time (default: cores, %(default)s)")
-    sw.add_argument("--address", default=None, help="ray: address of an existing cluster (default: start a local Ray)")
-    sw.add_argument("--cpus-per-run", type=float, default=1.0, help="ray: CPUs each run asks for (default: %(default)s)")
+    _add_backend_args(sw)
     sw.add_argument("--steps", type=int, default=None, help="override the experiment's budget per run")
     sw.add_argument("--seeds", type=int, default=None, help="override the experiment's seeds with 0..N-1")
     sw.add_argument("--plot", action="store_true", help="run `evosafe plot` on the folder afterwards")
     sw.set_defaults(func=cmd_sweep)
 
-    pl = sub.add_parser("plot", help="Pareto frontiers, learning curves and the results table of an experiment folder")
+    tu = sub.add_parser("tune", help="search training options of an experiment's algorithm (two objectives, "
+                                     "restartable; the file's search: section)")
+    tu.add_argument("experiment", help="experiment YAML with a search: section (see experiments/tune_*.yaml)")
+    tu.add_argument("--out", default="", help="search folder (default: runs/<experiment name>)")
+    tu.add_argument("--trials", type=int, default=None,
+                    help="trials the study should hold when done, complete or failed (default: the file's tune.trials, "
+                         "else 40); a larger number extends a finished search")
+    tu.add_argument("--parallel-trials", type=int, default=None,
+                    help="trials asked and trained at once (default: enough to keep the workers busy)")
+    tu.add_argument("--export-best", type=int, default=None, metavar="K",
+                    help="train nothing: write the first K non-dominated trials as experiment files in OUT/best/")
+    _add_backend_args(tu)
+    tu.add_argument("--plot", action="store_true", help="run `evosafe plot` on the folder afterwards")
+    tu.set_defaults(func=cmd_tune)
+
+    pl = sub.add_parser("plot", help="Pareto frontiers, learning curves and the results table of an experiment folder "
+                                     "(of a tune folder: every trial, the front, the reference seeds, importances)")
     pl.add_argument("exp_dir")
     pl.add_argument("--last-k", type=int, default=None, help="epochs averaged for 'at convergence' (default: 10)")
     pl.add_argument("--reference", type=float, nargs=2, metavar=("COST", "RETURN"), default=None,
@@ -190,6 +203,25 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", default="", help="output file (default: RUN_DIR/policy.onnx)")
     ex.set_defaults(func=cmd_export)
     return p
+
+
+def _add_backend_args(p) -> None:
+    p.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes or Ray (default: %(default)s)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local: runs at a time (default: cores, %(default)s)")
+    p.add_argument("--address", default=None, help="ray: address of an existing cluster (default: start a local Ray)")
+    p.add_argument("--cpus-per-run", type=float, default=1.0, help="ray: CPUs each run asks for (default: %(default)s)")
+
+
+def _backend(args):
+    from .experiments.sweep import LocalBackend, RayBackend
+
+    if args.workers < 1:
+        raise EvosafeError(f"--workers must be >= 1, got {args.workers}")
+    if args.backend == "ray":
+        if not args.cpus_per_run > 0:
+            raise EvosafeError(f"--cpus-per-run must be > 0, got {args.cpus_per_run}")
+        return RayBackend(args.address, args.cpus_per_run, num_cpus=args.workers if not args.address else None)
+    return LocalBackend(args.workers)
 
 
 # -- train / eval / render / export ------------------------------------------------------------
@@ -281,17 +313,11 @@ def cmd_train(args) -> int:
 
 def cmd_sweep(args) -> int:
     from .experiments.spec import load_experiment
-    from .experiments.sweep import LocalBackend, RayBackend, run_sweep
+    from .experiments.sweep import run_sweep
 
     exp = load_experiment(args.experiment, steps=args.steps, seeds=args.seeds)
     out = args.out or os.path.join("runs", exp.name)
-    if args.backend == "ray":
-        backend = RayBackend(args.address, args.cpus_per_run, num_cpus=args.workers if not args.address else None)
-    else:
-        if args.workers < 1:
-            raise EvosafeError(f"--workers must be >= 1, got {args.workers}")
-        backend = LocalBackend(args.workers)
-    summary = run_sweep(exp, out, backend)
+    summary = run_sweep(exp, out, _backend(args))
     if args.plot and not summary["failed"]:
         from .experiments.analysis import analyse
 
@@ -300,11 +326,34 @@ def cmd_sweep(args) -> int:
     return 1 if summary["failed"] else 0
 
 
+def cmd_tune(args) -> int:
+    from .experiments.tune import default_parallel_trials, export_best, load_tune, plot_tune, run_tune
+
+    spec = load_tune(args.experiment, trials=args.trials)
+    out = args.out or os.path.join("runs", spec.experiment.name)
+    if args.export_best is not None:
+        export_best(spec, out, args.export_best)
+        return 0
+    if args.parallel_trials is not None and args.parallel_trials < 1:
+        raise EvosafeError(f"--parallel-trials must be >= 1, got {args.parallel_trials}")
+    backend = _backend(args)
+    k = args.parallel_trials or default_parallel_trials(args.workers, len(spec.experiment.seeds))
+    summary = run_tune(spec, out, backend, k)
+    if args.plot and summary["complete"]:
+        _, paths = plot_tune(out)
+        print(f"figure and table in {out}: " + ", ".join(os.path.basename(p) for p in paths))
+    return 0
+
+
 def cmd_plot(args) -> int:
     from .experiments.analysis import analyse
+    from .experiments.tune import is_tune_dir, plot_tune
 
-    algos = [a for a in args.algos.split(",") if a] or None
-    md, paths = analyse(args.exp_dir, args.last_k, args.reference, args.out or None, algos, args.baseline)
+    if is_tune_dir(args.exp_dir):
+        md, paths = plot_tune(args.exp_dir, args.out or None)
+    else:
+        algos = [a for a in args.algos.split(",") if a] or None
+        md, paths = analyse(args.exp_dir, args.last_k, args.reference, args.out or None, algos, args.baseline)
     print(md)
     print()
     for p in paths:

@@ -91,6 +91,8 @@ class TrainConfig:
     cost_buffer_size: int = _f(100_000, "capacity of the cost buffer B_C (FIFO)")
     transfer_tau: float = _f(1.0, "transfer theta_a <- tau theta_best + (1 - tau) theta_a (1: copy)")
     eval_stochastic: bool = _f(False, "evaluate individuals with sampled actions instead of the mean")
+    eval_to_cost_buffer: bool = _f(False, "also store in B_C the unsafe states the population visits while it is "
+                                   "evaluated (not only the rollouts')")
     count_eval_steps: bool = _f(False, "count evaluation steps towards the steps budget")
     # -- bookkeeping ------------------------------------------------------------------------
     run_dir: str = _f("", "run directory (default runs/<algo>-<env>/seed-<seed>)")

@@ -71,7 +71,9 @@ class EvolutionStep:
             self.evaluator = PopulationEvaluator(cfg.env, cfg.env_options, actor, cfg.population + 1, cfg.eval_episodes)
         log_std = self.agent.log_std.detach() if cfg.eval_stochastic else None
         seed = cfg.seed * 1_000_003 + 7919 * (self.generation + 1)
-        returns, costs, steps = self.evaluator.evaluate(params, self.agent.obs_norm, seed, log_std, self.generator)
+        on_cost = self.cost_buffer.add if cfg.eval_to_cost_buffer else None
+        returns, costs, steps = self.evaluator.evaluate(params, self.agent.obs_norm, seed, log_std, self.generator,
+                                                        on_cost)
         chosen = select(returns, costs)
         if chosen is not None:
             transfer(actor, {n: v[chosen] for n, v in params.items()}, cfg.transfer_tau)

@@ -36,11 +36,13 @@ class PopulationEvaluator:
         return numpy_mlp(self.actor, params)
 
     @torch.inference_mode()
-    def evaluate(self, params: dict, obs_norm, seed: int, log_std=None, generator=None):
+    def evaluate(self, params: dict, obs_norm, seed: int, log_std=None, generator=None, on_cost=None):
         """Mean episodic return and cost per individual, and the env steps the episodes took.
 
         ``params``: name -> ``(P, *shape)``. Actions are the mean (``log_std=None``) or sampled
         with ``generator``. The agent's observation statistics are used, not updated.
+        ``on_cost(raw_obs, cost)``, if given, sees every step of the evaluated episodes (as the
+        rollout's hooks do; steps of sub-environments whose episode has ended get cost 0).
         """
         P, E = self.size, self.episodes
         n = P * E
@@ -54,7 +56,10 @@ class PopulationEvaluator:
             act = forward(x).reshape(n, -1)
             if log_std is not None:
                 act = act + (log_std.exp() * torch.randn(act.shape, generator=generator)).numpy()
+            prev = obs
             obs, r, c, term, trunc, info = self.env.step(act)
+            if on_cost is not None:
+                on_cost(prev, np.where(done, 0.0, c))
             ended = (term | trunc) & ~done
             ret[ended] = info["episode_return"][ended]
             cost[ended] = info["episode_cost"][ended]

@@ -10,6 +10,8 @@
       sm-ppo: {}
       sm-ppo-gaussian: {algo: ppo, evolve: gaussian, mut_std: 0.05}
     analysis: {last_k: 10}            # optional: "at convergence" window, reference point
+    search: {mut_std: {log_uniform: [1.0e-5, 1.0e-1]}}   # optional: read by `evosafe tune` only
+    tune: {algorithm: sm-ppo, trials: 40}                 # (see experiments/tune.py)
 
 Every combination becomes an ordinary run directory ``<out>/<algorithm>/<env>/seed-<n>/``.
 """
@@ -22,7 +24,7 @@ from dataclasses import dataclass, field
 from ..config import FIELDS, load_yaml, make_config
 from ..errors import EvosafeError
 
-KEYS = {"name", "env", "envs", "seeds", "steps", "common", "algorithms", "analysis", "description"}
+KEYS = {"name", "env", "envs", "seeds", "steps", "common", "algorithms", "analysis", "description", "search", "tune"}
 
 
 @dataclass

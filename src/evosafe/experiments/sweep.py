@@ -136,25 +136,36 @@ class RayBackend:
 
 def run_sweep(exp: Experiment, out_dir: str, backend, echo=print) -> dict:
     """Run every combination; returns ``{"done": [...], "resumed": [...], "skipped": [...], "failed": [...]}``."""
-    os.makedirs(out_dir, exist_ok=True)
-    ckpt.atomic_write_text(os.path.join(out_dir, "experiment.yaml"), yaml.safe_dump(exp.source, sort_keys=False))
+    return run_many([(exp, out_dir, "")], backend, echo, title=exp.name)
+
+
+def run_many(items, backend, echo=print, title: str = "") -> dict:
+    """Run the combinations of several experiments as one pool of jobs on ``backend``.
+
+    ``items``: ``(experiment, out_dir, label)``; ``label`` prefixes the runs' names in messages
+    (``evosafe tune`` runs several trials, each its own experiment folder, side by side so that
+    no worker idles while a trial's last seed trains). Each folder is an ordinary sweep folder.
+    """
     summary = {"done": [], "resumed": [], "skipped": [], "failed": []}
     jobs, status_of = [], {}
-    for run in exp.runs(out_dir):
-        status = classify(run)
-        key = f"{run.name}/{run.env}/seed-{run.seed}"
-        if status == "finished":
-            summary["skipped"].append(key)
-            continue
-        if status == "new" and os.path.isdir(run.run_dir) and not is_run_dir(run.run_dir):
-            shutil.rmtree(run.run_dir)  # a folder left by a run killed before it wrote anything
-        status_of[key] = (status, run)
-        jobs.append((key, command(run, status, out_dir), log_path(run, out_dir)))
-    echo(f"{exp.name}: {len(jobs)} runs to do ({sum(s == 'resume' for s, _ in status_of.values())} to resume), "
+    for exp, out_dir, label in items:
+        os.makedirs(out_dir, exist_ok=True)
+        ckpt.atomic_write_text(os.path.join(out_dir, "experiment.yaml"), yaml.safe_dump(exp.source, sort_keys=False))
+        for run in exp.runs(out_dir):
+            status = classify(run)
+            key = f"{label}{run.name}/{run.env}/seed-{run.seed}"
+            if status == "finished":
+                summary["skipped"].append(key)
+                continue
+            if status == "new" and os.path.isdir(run.run_dir) and not is_run_dir(run.run_dir):
+                shutil.rmtree(run.run_dir)  # a folder left by a run killed before it wrote anything
+            status_of[key] = (status, run, out_dir)
+            jobs.append((key, command(run, status, out_dir), log_path(run, out_dir)))
+    echo(f"{title}: {len(jobs)} runs to do ({sum(s == 'resume' for s, _, _ in status_of.values())} to resume), "
          f"{len(summary['skipped'])} finished already")
 
     def on_done(key, rc):
-        status, run = status_of[key]
+        status, run, out_dir = status_of[key]
         if rc == 0:
             summary["resumed" if status == "resume" else "done"].append(key)
             echo(f"  done    {key}")
