@@ -1,10 +1,12 @@
-"""Whole-loop training throughput of `evosafe train --algo ppo` (rollout + update + logging).
+"""Whole-loop training throughput of `evosafe train` (rollout + update + evolution + logging).
 
 Each row runs the CLI in a fresh process and reads its progress.csv: env-steps/s is
-TotalEnvSteps / Time/Total over the whole run (interpreter start-up excluded). Settings:
+(TotalEnvSteps + Evo/EvalSteps) / Time/Total over the whole run (interpreter start-up excluded),
+i.e. the evolution's evaluation steps are counted for SM-PPO. Settings:
 
 * TurtleBot3Nav-v0 with its preset (32 envs, 8192 steps per epoch, minibatch 1024, 10 passes),
-  64x64 networks;
+  64x64 networks; PPO, and SM-PPO at its defaults (a generation every 10 epochs: 11 individuals
+  x 5 episodes x 1000 steps, i.e. 55,000 evaluation steps per 81,920 training steps);
 * SafetyPointGoal1-v0 with OmniSafe's reference settings: 1 env, 2000 steps per epoch,
   40 update passes, minibatch 64 (OmniSafe 0.5.0 measured 104 env-steps/s here).
 
@@ -23,6 +25,8 @@ import tempfile
 ROWS = [
     ("TurtleBot3Nav-v0, preset (32 envs, 8192/epoch, mb 1024, 10 passes)",
      ["--env", "TurtleBot3Nav-v0"], 8192 * 12, 10_000),
+    ("SM-PPO, TurtleBot3Nav-v0, preset, defaults, evaluation steps included",
+     ["--algo", "sm-ppo", "--env", "TurtleBot3Nav-v0"], 8192 * 40, 20_000),
     ("SafetyPointGoal1-v0, 1 env, 2000/epoch, 40 passes, mb 64",
      ["--env", "SafetyPointGoal1-v0", "--num-envs", "1", "--steps-per-epoch", "2000", "--update-iters", "40",
       "--batch-size", "64"], 2000 * 5, 500),
@@ -31,13 +35,15 @@ ROWS = [
 
 def run(args, steps, tmp):
     run_dir = os.path.join(tmp, str(abs(hash(tuple(args)))))
-    cmd = [sys.executable, "-m", "evosafe.cli", "train", "--algo", "ppo", *args, "--steps", str(steps),
+    algo = [] if "--algo" in args else ["--algo", "ppo"]
+    cmd = [sys.executable, "-m", "evosafe.cli", "train", *algo, *args, "--steps", str(steps),
            "--run-dir", run_dir, "--no-progress", "--overwrite"]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     rows = list(csv.DictReader(open(os.path.join(run_dir, "progress.csv"))))
     total = float(rows[-1]["Time/Total"])
     stop = sum(float(r["Train/StopIter"]) for r in rows) / len(rows)
-    return int(rows[-1]["TotalEnvSteps"]) / total, stop
+    steps = int(rows[-1]["TotalEnvSteps"]) + int(float(rows[-1].get("Evo/EvalSteps") or 0))
+    return steps / total, stop
 
 
 def main():

@@ -44,3 +44,10 @@ for run in "$RUNS/cpo-stages/500000" "$RUNS/cpo-stages/1000000" "$RUNS"/turtlebo
 done > "$OUT/cpo_linearisation.md"
 $PY experiments/baselines_turtlebot3.py --steps 6000000 --seeds 0 1 2 3 4 --jobs 2 --out "$RUNS/baselines-study-6m" \
   > "$OUT/baselines_turtlebot3_6m.md"
+
+# issue #12: the search of SM-PPO's free parameters (hours; restartable: rerun to continue), its
+# small artefacts copied beside the docs, the figure and table drawn from those copies
+$EVO tune experiments/tune_sm_ppo_turtlebot3.yaml --workers 2 --out "$RUNS/tune_sm_ppo_turtlebot3"
+mkdir -p "$OUT/tune_sm_ppo_turtlebot3"
+cp "$RUNS/tune_sm_ppo_turtlebot3"/{experiment.yaml,study.journal,trials.csv,reference.csv} "$OUT/tune_sm_ppo_turtlebot3/"
+$EVO plot "$OUT/tune_sm_ppo_turtlebot3"

@@ -139,8 +139,11 @@ def test_batched_population_evaluation_equals_one_at_a_time():
     params = {n: torch.cat([theta[n][None], pop[n]]) for n in theta}
     opts = {"max_steps": 120}
     ev = PopulationEvaluator("TurtleBot3Nav-v0", opts, agent.actor, 4, 3)
-    R, C, steps = ev.evaluate(params, agent.obs_norm, seed=11)
+    seen = []
+    R, C, steps = ev.evaluate(params, agent.obs_norm, seed=11, on_cost=lambda o, c: seen.append(o[c > 0]))
     assert steps == 4 * 3 * 120
+    # a colliding step costs exactly 1 here, so the unsafe states seen are the episodes' total cost
+    assert sum(len(x) for x in seen) == round(C.sum() * 3) > 0
     for p in range(4):
         transfer(agent.actor, {n: v[p] for n, v in params.items()})
         env = make_env("TurtleBot3Nav-v0", num_envs=3, **opts)
@@ -186,6 +189,21 @@ def test_short_sm_ppo_run_performs_generations_and_logs_them(tmp_path):
     prog = list(csv.DictReader(open(tmp_path / "run" / "progress.csv")))
     assert int(prog[-1]["Evo/Generation"]) == 4 and int(prog[-1]["Evo/EvalSteps"]) == 4 * 5 * 2 * 100
     assert t.evolution.summary() is None
+
+
+def test_unsafe_states_of_the_evaluation_can_enter_the_cost_buffer(tmp_path):
+    # two epochs, one generation at the end: the runs agree until then, and with the option on
+    # the buffer also holds one state per colliding evaluation step (cost 1 each on this task)
+    on = new_trainer(tmp_path, "on", algo="sm-ppo", steps=1024, eval_to_cost_buffer=True)
+    off = new_trainer(tmp_path, "off", algo="sm-ppo", steps=1024)
+    on.train(progress=False)
+    off.train(progress=False)
+    gen, = list(csv.DictReader(open(tmp_path / "on" / "evolution.csv")))
+    eval_unsafe = sum(float(gen[f"C_{p}"]) for p in range(5)) * 2  # 2 episodes per individual
+    assert eval_unsafe > 0
+    assert len(on.evolution.cost_buffer) - len(off.evolution.cost_buffer) == round(eval_unsafe)
+    assert np.array_equal(on.evolution.cost_buffer.ordered()[: len(off.evolution.cost_buffer)],
+                          off.evolution.cost_buffer.ordered())
 
 
 def test_a_run_whose_cost_buffer_never_fills_a_batch_says_so(tmp_path):

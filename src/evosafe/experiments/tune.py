@@ -3,7 +3,7 @@
 An experiment file gets a ``search:`` section (the space) and an optional ``tune:`` section::
 
     algorithms:
-      sm-ppo: {}                      # the algorithm searched (tune.algorithm, default the first)
+      sm-ppo: {}                      # the algorithm searched (tune.algorithm; needed if several)
       ppo: {}                         # any other entry: a reference, trained once on the same seeds
     search:                           # any training option; one of these forms each
       mut_std: {log_uniform: [1.0e-5, 1.0e-1]}
@@ -187,6 +187,9 @@ def load_tune(path: str, trials: int | None = None) -> TuneSpec:
     unknown = set(opts) - TUNE_KEYS
     if unknown:
         raise EvosafeError(f"{where}: tune: unknown key(s) {', '.join(sorted(unknown))}; valid: {', '.join(sorted(TUNE_KEYS))}")
+    if "algorithm" not in opts and len(exp.algorithms) > 1:
+        raise EvosafeError(f"{where}: tune: algorithm: name the entry of algorithms ({', '.join(exp.algorithms)}) "
+                           "that the search varies; the others are references")
     algorithm = opts.get("algorithm", next(iter(exp.algorithms)))
     if algorithm not in exp.algorithms:
         raise EvosafeError(f"{where}: tune: algorithm {algorithm!r} is not one of the experiment's algorithms "
@@ -453,7 +456,7 @@ def write_tables(study, spec: TuneSpec, out_dir: str) -> None:
                *(a.get("returns") or [""] * len(seeds)), *(a.get("costs") or [""] * len(seeds)),
                int(t.number in front), (a["train_steps"] + a["eval_steps"]) if "train_steps" in a else "",
                a.get("train_steps", ""), a.get("eval_steps", ""), a.get("train_time_s", ""), a.get("wall_s", "")]
-        lines.append(",".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in row))
+        lines.append(",".join(repr(v) if isinstance(v, float) else str(v) for v in row))  # exact, for re-use
     ckpt.atomic_write_text(os.path.join(out_dir, TRIALS_CSV), "\n".join(lines) + "\n")
     refs = reference_rows(spec, out_dir)
     if refs:
