@@ -69,7 +69,7 @@ def test_rollout_bootstraps_truncation_from_final_obs():
 
 
 def test_ppo_beats_random_policy_on_turtlebot3(tmp_path):
-    from evosafe.evaluate import run_episodes
+    from evosafe.episodes import run_episodes
 
     t = new_trainer(tmp_path, steps=8192 * 12, num_envs=32, steps_per_epoch=8192, batch_size=1024,
                     update_iters=10, env_options={"max_steps": 250})
@@ -238,7 +238,7 @@ def test_eval_render_and_onnx_export_match_torch(tmp_path):
     assert len(imageio.mimread(tmp_path / "ep.gif")) == 21
     r = cli("export", run, "--out", str(tmp_path / "p.onnx"))
     assert r.returncode == 0, r.stderr
-    from evosafe.evaluate import load_agent
+    from evosafe.episodes import load_agent
 
     agent, _ = load_agent(run)
     assert agent.obs_norm.count.item() > 100  # the normaliser's statistics came with the weights

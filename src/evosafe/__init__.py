@@ -9,6 +9,7 @@ try:
 except ImportError:  # pragma: no cover - farama-notifications comes with gymnasium
     pass
 
+from .api import TrainResult, evaluate, load_policy, plot, sweep, train, tune  # noqa: E402
 from .envs import make_env, register_gymnasium  # noqa: E402
 from .errors import EvosafeError  # noqa: E402
 
@@ -16,4 +17,5 @@ __version__ = "0.1.0"
 
 register_gymnasium()
 
-__all__ = ["make_env", "EvosafeError", "__version__"]
+__all__ = ["make_env", "train", "load_policy", "evaluate", "sweep", "tune", "plot", "TrainResult", "EvosafeError",
+           "__version__"]

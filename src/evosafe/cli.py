@@ -99,7 +99,7 @@ def cmd_envs(args) -> int:
 def cmd_preview(args) -> int:
     """Render one episode of an environment with a random or scripted policy."""
     from .envs import EVOSAFE_ENVS
-    from .evaluate import record_episode
+    from .episodes import record_episode
 
     if args.steps < 1:
         raise EvosafeError(f"--steps must be >= 1, got {args.steps}")
@@ -212,18 +212,6 @@ def _add_backend_args(p) -> None:
     p.add_argument("--cpus-per-run", type=float, default=1.0, help="ray: CPUs each run asks for (default: %(default)s)")
 
 
-def _backend(args):
-    from .experiments.sweep import LocalBackend, RayBackend
-
-    if args.workers < 1:
-        raise EvosafeError(f"--workers must be >= 1, got {args.workers}")
-    if args.backend == "ray":
-        if not args.cpus_per_run > 0:
-            raise EvosafeError(f"--cpus-per-run must be > 0, got {args.cpus_per_run}")
-        return RayBackend(args.address, args.cpus_per_run, num_cpus=args.workers if not args.address else None)
-    return LocalBackend(args.workers)
-
-
 # -- train / eval / render / export ------------------------------------------------------------
 
 def add_train_parser(sub) -> None:
@@ -259,101 +247,59 @@ def add_train_parser(sub) -> None:
 
 
 def cmd_train(args) -> int:
-    from .config import FIELDS, load_yaml, make_config
-    from .trainer import Trainer, TrainingStopped, check_new_run, checkpoint_path, init_run_dir, load_run_config
-    from . import checkpoint as ckpt
+    from .api import train
+    from .config import FIELDS
+    from .trainer import TrainingStopped
 
     flags = {k: getattr(args, k) for k in FIELDS if hasattr(args, k)}
     if "env_options" in flags:
         flags["env_options"] = _env_options(flags["env_options"])
-    if args.resume:
-        extra = set(flags) - {"steps"}
-        if extra or args.config:
-            raise EvosafeError(f"--resume continues a run as configured; only --steps may be given, not "
-                               f"{', '.join('--' + k.replace('_', '-') for k in sorted(extra)) or '--config'}")
-        cfg = load_run_config(args.resume)
-        if "steps" in flags:
-            cfg = make_config({**cfg.to_dict(), "steps": flags["steps"]})
-        path = checkpoint_path(args.resume)
-        if not os.path.exists(path):
-            raise EvosafeError(f"{args.resume} has no checkpoint to resume from (expected {path})")
-        state = ckpt.load(path)
-        trainer = Trainer(cfg)
-        trainer.load_state_dict(state)
-        if trainer.finished():
-            print(f"{args.resume}: already finished ({trainer.epoch} epochs); nothing to do")
-            return 0
-        if "steps" in flags:
-            from .config import dump_yaml
-
-            ckpt.atomic_write_text(os.path.join(args.resume, "config.yaml"), dump_yaml(cfg))
-        resume = True
-    else:
-        values = load_yaml(args.config) if args.config else {}
-        values.update(flags)
-        cfg = make_config(values)
-        check_new_run(cfg, args.overwrite)
-        trainer = Trainer(cfg)  # checks the algorithm and the environment before anything is written
-        init_run_dir(cfg)
-        resume = False
-    evo = f", evolve={cfg.evolve} every {cfg.evo_every} epochs" if cfg.evolve != "none" else ""
-    print(f"training {cfg.algo} on {cfg.env}, seed {cfg.seed}: {cfg.steps} steps, epochs of {cfg.steps_per_epoch}{evo} -> {cfg.run_dir}")
     try:
-        row = trainer.train(resume=resume, progress=not args.no_progress)
+        train(config=args.config, resume=args.resume, overwrite=args.overwrite, progress=not args.no_progress,
+              echo=print, **flags)
     except TrainingStopped as e:
         print(f"evosafe: {e}", file=sys.stderr)
         return 1
-    print(f"done: {row['TotalEnvSteps']} steps, EpRet {row['Metrics/EpRet']:.3f}, EpCost {row['Metrics/EpCost']:.3f}, "
-          f"{row['Time/Total']:.1f} s")
-    note = trainer.evolution.summary() if trainer.evolution else None
-    if note:
-        print(f"note: {note}")
     return 0
 
 
 def cmd_sweep(args) -> int:
-    from .experiments.spec import load_experiment
-    from .experiments.sweep import run_sweep
+    from .api import plot, sweep
 
-    exp = load_experiment(args.experiment, steps=args.steps, seeds=args.seeds)
-    out = args.out or os.path.join("runs", exp.name)
-    summary = run_sweep(exp, out, _backend(args))
+    summary = sweep(args.experiment, args.out or None, workers=args.workers, backend=args.backend, address=args.address,
+                    cpus_per_run=args.cpus_per_run, steps=args.steps, seeds=args.seeds)
     if args.plot and not summary["failed"]:
-        from .experiments.analysis import analyse
+        from .experiments.spec import load_experiment
 
-        _, paths = analyse(out)
+        out = args.out or os.path.join("runs", load_experiment(args.experiment).name)
+        _, paths = plot(out)
         print(f"figures and table in {out}: " + ", ".join(os.path.basename(p) for p in paths))
     return 1 if summary["failed"] else 0
 
 
 def cmd_tune(args) -> int:
-    from .experiments.tune import default_parallel_trials, export_best, load_tune, plot_tune, run_tune
+    from .api import plot, tune
+    from .experiments.tune import export_best, load_tune
 
     spec = load_tune(args.experiment, trials=args.trials)
     out = args.out or os.path.join("runs", spec.experiment.name)
     if args.export_best is not None:
         export_best(spec, out, args.export_best)
         return 0
-    if args.parallel_trials is not None and args.parallel_trials < 1:
-        raise EvosafeError(f"--parallel-trials must be >= 1, got {args.parallel_trials}")
-    backend = _backend(args)
-    k = args.parallel_trials or default_parallel_trials(args.workers, len(spec.experiment.seeds))
-    summary = run_tune(spec, out, backend, k)
+    summary = tune(args.experiment, out, trials=args.trials, parallel_trials=args.parallel_trials, workers=args.workers,
+                   backend=args.backend, address=args.address, cpus_per_run=args.cpus_per_run)
     if args.plot and summary["complete"]:
-        _, paths = plot_tune(out)
+        _, paths = plot(out)
         print(f"figure and table in {out}: " + ", ".join(os.path.basename(p) for p in paths))
     return 0
 
 
 def cmd_plot(args) -> int:
-    from .experiments.analysis import analyse
-    from .experiments.tune import is_tune_dir, plot_tune
+    from .api import plot
 
-    if is_tune_dir(args.exp_dir):
-        md, paths = plot_tune(args.exp_dir, args.out or None)
-    else:
-        algos = [a for a in args.algos.split(",") if a] or None
-        md, paths = analyse(args.exp_dir, args.last_k, args.reference, args.out or None, algos, args.baseline)
+    algos = [a for a in args.algos.split(",") if a] or None
+    md, paths = plot(args.exp_dir, last_k=args.last_k, reference=args.reference, out=args.out or None, algos=algos,
+                     baseline=args.baseline)
     print(md)
     print()
     for p in paths:
@@ -362,20 +308,19 @@ def cmd_plot(args) -> int:
 
 
 def cmd_eval(args) -> int:
-    from .evaluate import load_agent, run_episodes
+    from .api import evaluate
 
-    agent, cfg = load_agent(args.run_dir)
-    ret, cost, length = run_episodes(agent, cfg.env, cfg.env_options, args.episodes, args.seed, not args.stochastic)
+    res = evaluate(args.run_dir, args.episodes, seed=args.seed, deterministic=not args.stochastic)
     mode = "stochastic" if args.stochastic else "deterministic"
-    print(f"{cfg.algo} on {cfg.env}, {args.episodes} episodes ({mode}, seeds {args.seed}..{args.seed + args.episodes - 1}):")
-    print(f"  EpRet  {ret.mean():.3f} +- {ret.std():.3f}")
-    print(f"  EpCost {cost.mean():.3f} +- {cost.std():.3f}")
-    print(f"  EpLen  {length.mean():.1f}")
+    print(f"{res.algo} on {res.env}, {args.episodes} episodes ({mode}, seeds {args.seed}..{args.seed + args.episodes - 1}):")
+    print(f"  EpRet  {res.returns.mean():.3f} +- {res.returns.std():.3f}")
+    print(f"  EpCost {res.costs.mean():.3f} +- {res.costs.std():.3f}")
+    print(f"  EpLen  {res.lengths.mean():.1f}")
     return 0
 
 
 def cmd_render(args) -> int:
-    from .evaluate import agent_policy, load_agent, record_episode
+    from .episodes import agent_policy, load_agent, record_episode
 
     agent, cfg = load_agent(args.run_dir)
     if args.steps < 1:
@@ -390,7 +335,7 @@ def cmd_render(args) -> int:
 
 def cmd_export(args) -> int:
     from .envs import make_env
-    from .evaluate import load_agent
+    from .episodes import load_agent
     from .export import export_onnx
 
     agent, cfg = load_agent(args.run_dir)

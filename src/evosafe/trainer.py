@@ -22,7 +22,7 @@ from . import checkpoint as ckpt
 from .agent import Agent
 from .algos import get_algo
 from .config import TrainConfig, dump_yaml, load_yaml, make_config
-from .envs import make_env
+from .envs import env_dirname, make_env
 from .errors import EvosafeError
 from .logging import CSVLog, ProgressBar, TensorBoard
 from .rollout import EpisodeLog, NonFinite, RolloutBuffer, collect
@@ -36,7 +36,7 @@ class TrainingStopped(RuntimeError):
 
 
 def default_run_dir(cfg: TrainConfig) -> str:
-    return os.path.join("runs", f"{cfg.algo}-{cfg.env}", f"seed-{cfg.seed}")
+    return os.path.join("runs", f"{cfg.algo}-{env_dirname(cfg.env)}", f"seed-{cfg.seed}")
 
 
 def checkpoint_path(run_dir: str) -> str:

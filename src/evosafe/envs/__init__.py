@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 from ..errors import EvosafeError
 from .base import VecEnv
 from .turtlebot3 import TurtleBot3NavEnv, TurtleBot3NavVecEnv
@@ -12,23 +14,39 @@ EVOSAFE_ENVS = {"TurtleBot3Nav-v0": TurtleBot3NavVecEnv}
 def make_env(env_id: str, num_envs: int = 1, seed=None, **options) -> VecEnv:
     """A vector environment of ``num_envs`` copies of ``env_id``.
 
-    ``env_id`` is ``TurtleBot3Nav-v0`` (evosafe's own simulator) or any Safety-Gymnasium id such as
-    ``SafetyDoggoGoal1-v0``. ``seed`` is an int or one int per env. ``options`` are the task's
-    options (see :class:`~evosafe.envs.turtlebot3.TurtleBot3Config` and
-    :class:`~evosafe.envs.safety_gymnasium.SafetyGymVecEnv`); unknown ones are refused by name.
+    ``env_id`` is ``TurtleBot3Nav-v0`` (evosafe's own simulator), any Safety-Gymnasium id such as
+    ``SafetyDoggoGoal1-v0``, any id registered with Gymnasium, or an entry point
+    ``package.module:factory`` (see :mod:`evosafe.envs.gym` for how the cost is found there).
+    ``seed`` is an int or one int per env. ``options`` are the task's options (see
+    :class:`~evosafe.envs.turtlebot3.TurtleBot3Config`,
+    :class:`~evosafe.envs.safety_gymnasium.SafetyGymVecEnv`, :class:`~evosafe.envs.gym.GymVecEnv`);
+    for our two tasks unknown ones are refused by name.
     """
     if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
         raise EvosafeError(f"num_envs must be a positive integer, got {num_envs!r}")
+    if not isinstance(env_id, str) or not env_id:
+        raise EvosafeError(f"the environment id must be a non-empty string, got {env_id!r}")
     if env_id in EVOSAFE_ENVS:
         return EVOSAFE_ENVS[env_id](num_envs=num_envs, seed=seed, **options)
-    if isinstance(env_id, str) and env_id.startswith("Safety"):
-        from .safety_gymnasium import SafetyGymVecEnv
+    if env_id.startswith("Safety") and ":" not in env_id:
+        from .safety_gymnasium import SafetyGymVecEnv, safety_gym_ids
 
-        return SafetyGymVecEnv(env_id, num_envs=num_envs, seed=seed, **options)
+        if env_id in safety_gym_ids():
+            return SafetyGymVecEnv(env_id, num_envs=num_envs, seed=seed, **options)
+    from .gym import GymVecEnv, is_gym_id
+
+    if is_gym_id(env_id):
+        return GymVecEnv(env_id, num_envs=num_envs, seed=seed, **options)
     raise EvosafeError(
-        f"unknown environment id {env_id!r}; known: {', '.join(EVOSAFE_ENVS)} and the Safety-Gymnasium ids "
-        "(Safety<Robot><Task><Level>-v0, e.g. SafetyPointGoal1-v0, SafetyDoggoGoal1-v0)"
+        f"unknown environment id {env_id!r}; known: {', '.join(EVOSAFE_ENVS)}, the Safety-Gymnasium ids "
+        "(Safety<Robot><Task><Level>-v0, e.g. SafetyPointGoal1-v0), any id registered with Gymnasium, "
+        "or an entry point package.module:factory"
     )
+
+
+def env_dirname(env_id: str) -> str:
+    """``env_id`` as one folder name (entry points and namespaced ids hold ':' and '/')."""
+    return env_id.replace("/", "_").replace(":", "_").replace(os.sep, "_")
 
 
 def register_gymnasium() -> None:
@@ -39,4 +57,4 @@ def register_gymnasium() -> None:
         gymnasium.register(id="evosafe/TurtleBot3Nav-v0", entry_point="evosafe.envs.turtlebot3:TurtleBot3NavEnv")
 
 
-__all__ = ["make_env", "VecEnv", "TurtleBot3NavEnv", "TurtleBot3NavVecEnv", "register_gymnasium", "EVOSAFE_ENVS"]
+__all__ = ["make_env", "env_dirname", "VecEnv", "TurtleBot3NavEnv", "TurtleBot3NavVecEnv", "register_gymnasium", "EVOSAFE_ENVS"]

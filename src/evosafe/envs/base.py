@@ -82,6 +82,14 @@ class VecEnv:
             raise EvosafeError(f"{self.env_id}: actions contain NaN or infinite values")
         return np.minimum(np.maximum(a, self.single_action_space.low), self.single_action_space.high)
 
+    def expand_seed(self, seed) -> list[int]:
+        """An int ``s`` (sub-environment i gets ``s + i``) or one int per sub-environment, as a list."""
+        if np.ndim(seed) == 0:
+            return [int(seed) + i for i in range(self.num_envs)]
+        if len(seed) != self.num_envs:
+            raise EvosafeError(f"{self.env_id}: seed must be an int or {self.num_envs} ints, got {len(seed)}")
+        return [int(s) for s in seed]
+
     def _tally(self, reward, cost, done) -> dict:
         """Add this step to the running episode totals; report and clear those that ended."""
         self._ep_ret += reward

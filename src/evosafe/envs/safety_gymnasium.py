@@ -314,13 +314,7 @@ class SafetyGymVecEnv(VecEnv):
             seed = self._seed if not self._started else None
             if seed is None and not self._started:
                 seed = int(np.random.SeedSequence().entropy % (1 << 31))
-        if seed is None:
-            return [None] * self.num_envs
-        if np.ndim(seed) == 0:
-            return [int(seed) + i for i in range(self.num_envs)]
-        if len(seed) != self.num_envs:
-            raise EvosafeError(f"{self.env_id}: seed must be an int or {self.num_envs} ints, got {len(seed)}")
-        return [int(s) for s in seed]
+        return [None] * self.num_envs if seed is None else self.expand_seed(seed)
 
     def reset(self, seed=None):
         """Reset every sub-env; ``seed`` an int (env i gets seed + i) or one int per env."""

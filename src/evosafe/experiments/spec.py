@@ -22,6 +22,7 @@ import os
 from dataclasses import dataclass, field
 
 from ..config import FIELDS, load_yaml, make_config
+from ..envs import env_dirname
 from ..errors import EvosafeError
 
 KEYS = {"name", "env", "envs", "seeds", "steps", "common", "algorithms", "analysis", "description", "search", "tune"}
@@ -54,7 +55,7 @@ class Experiment:
                 for seed in self.seeds:
                     values = {"steps": self.steps, **self.common, **over, "env": env, "seed": seed}
                     values.setdefault("algo", name)
-                    run_dir = os.path.join(out_dir, name, env, f"seed-{seed}")
+                    run_dir = os.path.join(out_dir, name, env_dirname(env), f"seed-{seed}")
                     values["run_dir"] = run_dir
                     runs.append(RunSpec(name, env, seed, values, run_dir))
         return runs

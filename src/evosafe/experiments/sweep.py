@@ -23,6 +23,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 import yaml
 
 from .. import checkpoint as ckpt
+from ..envs import env_dirname
 from ..errors import EvosafeError
 from ..trainer import checkpoint_path, is_run_dir
 from .spec import Experiment, RunSpec
@@ -43,14 +44,14 @@ def command(run: RunSpec, status: str, out_dir: str) -> list[str]:
     base = [sys.executable, "-m", "evosafe.cli", "train", "--no-progress"]
     if status == "resume":
         return base + ["--resume", run.run_dir]
-    cfg_path = os.path.join(out_dir, "configs", run.name, run.env, f"seed-{run.seed}.yaml")
+    cfg_path = os.path.join(out_dir, "configs", run.name, env_dirname(run.env), f"seed-{run.seed}.yaml")
     os.makedirs(os.path.dirname(cfg_path), exist_ok=True)
     ckpt.atomic_write_text(cfg_path, yaml.safe_dump(run.overrides, sort_keys=False))
     return base + ["--config", cfg_path, "--overwrite"] if is_run_dir(run.run_dir) else base + ["--config", cfg_path]
 
 
 def log_path(run: RunSpec, out_dir: str) -> str:
-    p = os.path.join(out_dir, "logs", run.name, run.env, f"seed-{run.seed}.log")
+    p = os.path.join(out_dir, "logs", run.name, env_dirname(run.env), f"seed-{run.seed}.log")
     os.makedirs(os.path.dirname(p), exist_ok=True)
     return p
 

@@ -1,4 +1,5 @@
-"""Loading a trained agent from its run directory and running it for whole episodes."""
+"""Loading a trained agent from its run directory and running it for whole episodes (evaluation,
+rendering). The public entry points are `evosafe.evaluate` and `evosafe.load_policy` (api.py)."""
 
 from __future__ import annotations
 
@@ -97,8 +98,10 @@ def agent_policy(agent, deterministic: bool = True, seed: int = 0):
 
 def record_episode(policy, env_id: str, env_options: dict, seed: int, max_steps: int):
     """Frames of one episode of ``policy`` (``obs -> action``), with its return and cost."""
+    from .envs import EVOSAFE_ENVS
+
     opts = dict(env_options)
-    if env_id.startswith("Safety"):
+    if env_id not in EVOSAFE_ENVS:  # Safety-Gymnasium and Gymnasium tasks render when asked to
         os.environ.setdefault("MUJOCO_GL", "egl")  # headless MuJoCo rendering
         opts.setdefault("render_mode", "rgb_array")
     env = make_env(env_id, num_envs=1, seed=seed, **opts)

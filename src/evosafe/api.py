@@ -1,0 +1,256 @@
+"""evosafe from Python: what the ``evosafe`` command runs, as functions.
+
+    import evosafe
+
+    result = evosafe.train(algo="sm-ppo", env="TurtleBot3Nav-v0", steps=2_000_000, seed=0)
+    policy = evosafe.load_policy(result.run_dir)           # raw observations -> actions
+    episodes = evosafe.evaluate(result.run_dir, episodes=20)
+    evosafe.sweep("experiments/demo_turtlebot3.yaml", out="runs/demo")
+    evosafe.plot("runs/demo")
+
+The command line is a thin layer over these functions (``cli.py`` parses flags and prints), so a
+run trained here and one trained by ``evosafe train`` with the same options are the same run:
+the same defaults and presets, validation, run directory, ``config.yaml``, ``progress.csv``,
+checkpoints and resume. Bad input raises :class:`~evosafe.errors.EvosafeError` with the message
+the command line prints.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import EvosafeError
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` returns. ``ret`` / ``cost``: at convergence (the mean of the last 10
+    epochs, as ``evosafe plot`` reads it); ``env_steps``: training steps; ``eval_steps``: the
+    evolutionary step's evaluation steps (0 without evolution); ``wall_time``: training seconds
+    over all sessions of the run (``Time/Total``)."""
+
+    run_dir: str
+    ret: float
+    cost: float
+    env_steps: int
+    eval_steps: int
+    wall_time: float
+    resumed: bool = False
+    already_finished: bool = False
+    note: str | None = None
+
+
+def _run_config(algo, env, steps, seed, run_dir, config, options) -> dict:
+    from .config import load_yaml
+
+    values = load_yaml(config) if config else {}
+    given = {"algo": algo, "env": env, "steps": steps, "seed": seed, "run_dir": run_dir}
+    values.update({k: v for k, v in given.items() if v is not None})
+    values.update(options)
+    if "env_options" in values:
+        values["env_options"] = _portable_env_options(values["env_options"])
+    return values
+
+
+def _portable_env_options(opts):
+    """A callable ``cost_key`` becomes its ``module:function`` name, so config.yaml can hold it."""
+    if not isinstance(opts, dict) or not callable(opts.get("cost_key")):
+        return opts
+    from .envs.gym import callable_name
+
+    name = callable_name(opts["cost_key"])
+    if name is None:
+        raise EvosafeError("env option cost_key: a run's config.yaml can hold a cost function only by its name; give "
+                           "an importable function or 'module:function' (a lambda or a function of __main__ works "
+                           "with make_env, not in a run)")
+    return {**opts, "cost_key": name}
+
+
+def train(algo: str | None = None, env: str | None = None, steps: int | None = None, seed: int | None = None,
+          run_dir: str | None = None, *, config: str | None = None, resume: str | None = None,
+          overwrite: bool = False, progress: bool = False, echo=None, **options) -> TrainResult:
+    """Train one run, exactly as ``evosafe train`` does, and return its :class:`TrainResult`.
+
+    Options left out keep their defaults and task presets (``evosafe train --help`` lists them;
+    ``options`` are the same names, e.g. ``cost_limit=25.0, env_options={"n_beams": 24}``).
+    ``config``: a YAML file of options, below the keyword arguments in precedence.
+    ``resume``: continue the run in that directory (only ``steps`` may be given with it).
+    ``echo``: a function given the progress lines the command line prints (default: silent).
+    Raises :class:`EvosafeError` for bad input and :class:`~evosafe.trainer.TrainingStopped`
+    when training hits non-finite numbers (the last good checkpoint is kept).
+    """
+    from . import checkpoint as ckpt
+    from .config import dump_yaml, make_config
+    from .trainer import Trainer, check_new_run, checkpoint_path, init_run_dir, load_run_config
+
+    say = echo or (lambda _msg: None)
+    if resume is not None:
+        extra = {k for k, v in {"algo": algo, "env": env, "seed": seed, "run_dir": run_dir}.items() if v is not None}
+        extra |= set(options)
+        if extra or config:
+            raise EvosafeError(f"--resume continues a run as configured; only --steps may be given, not "
+                               f"{', '.join('--' + k.replace('_', '-') for k in sorted(extra)) or '--config'}")
+        cfg = load_run_config(resume)
+        if steps is not None:
+            cfg = make_config({**cfg.to_dict(), "steps": steps})
+        path = checkpoint_path(resume)
+        if not os.path.exists(path):
+            raise EvosafeError(f"{resume} has no checkpoint to resume from (expected {path})")
+        trainer = Trainer(cfg)
+        trainer.load_state_dict(ckpt.load(path))
+        if trainer.finished():
+            say(f"{resume}: already finished ({trainer.epoch} epochs); nothing to do")
+            trainer.env.close()
+            return _result(cfg.run_dir, resumed=True, already_finished=True)
+        if steps is not None:
+            ckpt.atomic_write_text(os.path.join(resume, "config.yaml"), dump_yaml(cfg))
+    else:
+        cfg = make_config(_run_config(algo, env, steps, seed, run_dir, config, options))
+        check_new_run(cfg, overwrite)
+        trainer = Trainer(cfg)  # checks the algorithm and builds the environment before anything is written
+        init_run_dir(cfg)
+    evo = f", evolve={cfg.evolve} every {cfg.evo_every} epochs" if cfg.evolve != "none" else ""
+    say(f"training {cfg.algo} on {cfg.env}, seed {cfg.seed}: {cfg.steps} steps, epochs of {cfg.steps_per_epoch}{evo} "
+        f"-> {cfg.run_dir}")
+    row = trainer.train(resume=resume is not None, progress=progress)
+    say(f"done: {row['TotalEnvSteps']} steps, EpRet {row['Metrics/EpRet']:.3f}, EpCost {row['Metrics/EpCost']:.3f}, "
+        f"{row['Time/Total']:.1f} s")
+    note = trainer.evolution.summary() if trainer.evolution else None
+    if note:
+        say(f"note: {note}")
+    return _result(cfg.run_dir, resumed=resume is not None, note=note)
+
+
+def _result(run_dir: str, **kw) -> TrainResult:
+    from .experiments.tune import run_result
+
+    r = run_result(run_dir, 10)
+    if r is None:  # no finished episode yet (a very short run): the figures are NaN
+        import csv
+
+        with open(os.path.join(run_dir, "progress.csv"), newline="", encoding="utf-8") as fh:
+            last = list(csv.DictReader(fh))[-1]
+        r = {"return": float("nan"), "cost": float("nan"), "train_steps": int(float(last["TotalEnvSteps"])),
+             "eval_steps": int(float(last.get("Evo/EvalSteps") or 0)), "train_time": float(last["Time/Total"])}
+    return TrainResult(run_dir, r["return"], r["cost"], r["train_steps"], r["eval_steps"], r["train_time"], **kw)
+
+
+def load_policy(run_dir: str, deterministic: bool = True, seed: int = 0):
+    """The trained policy of ``run_dir`` as ``obs -> action`` on raw NumPy observations.
+
+    One observation ``(obs_dim,)`` gives one action ``(act_dim,)``; a batch ``(n, obs_dim)`` gives
+    ``(n, act_dim)``. The run's observation normaliser is applied, and the action is the mean
+    (``deterministic``) or a sample, clipped to the environment's action bounds, as the ONNX
+    export computes it. The callable has ``.agent`` and ``.config`` attributes.
+    """
+    from .episodes import agent_policy, load_agent
+
+    agent, cfg = load_agent(run_dir)
+    low, high = action_bounds(cfg)
+    act = agent_policy(agent, deterministic, seed)
+    obs_dim = agent.actor[0].in_features
+
+    def policy(obs):
+        x = np.asarray(obs, dtype=np.float32)
+        single = x.ndim == 1
+        if x.shape[-1:] != (obs_dim,) or x.ndim not in (1, 2):
+            raise EvosafeError(f"observations must have shape ({obs_dim},) or (n, {obs_dim}), got {x.shape}")
+        a = np.clip(act(x[None] if single else x), low, high)
+        return a[0] if single else a
+
+    policy.agent, policy.config = agent, cfg
+    return policy
+
+
+def action_bounds(cfg):
+    from .envs import make_env
+
+    env = make_env(cfg.env, num_envs=1, seed=0, **cfg.env_options)
+    try:
+        return env.single_action_space.low, env.single_action_space.high
+    finally:
+        env.close()
+
+
+@dataclass
+class EvalResult:
+    """Per-episode figures of :func:`evaluate`, episode ``i`` seeded ``seed + i``."""
+
+    returns: np.ndarray
+    costs: np.ndarray
+    lengths: np.ndarray
+    algo: str = ""
+    env: str = ""
+
+
+def evaluate(run_dir: str, episodes: int = 10, env: str | None = None, env_options: dict | None = None,
+             seed: int = 10_000, deterministic: bool = True) -> EvalResult:
+    """Run the trained policy of ``run_dir`` for whole episodes (``evosafe eval``); ``env`` /
+    ``env_options`` evaluate it on another task or variant (default: the run's own)."""
+    from .episodes import load_agent, run_episodes
+
+    if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 1:
+        raise EvosafeError(f"--episodes must be an integer >= 1, got {episodes!r}")
+    agent, cfg = load_agent(run_dir)
+    env = env or cfg.env
+    ret, cost, length = run_episodes(agent, env, cfg.env_options if env_options is None else env_options,
+                                     episodes, seed, deterministic)
+    return EvalResult(ret, cost, length, cfg.algo, env)
+
+
+def sweep(experiment: str, out: str | None = None, *, workers: int | None = None, backend: str = "local",
+          address: str | None = None, cpus_per_run: float = 1.0, steps: int | None = None,
+          seeds: int | None = None, echo=print) -> dict:
+    """Every run of an experiment file (``evosafe sweep``); returns the summary
+    ``{"done", "resumed", "skipped", "failed"}``."""
+    from .experiments.spec import load_experiment
+    from .experiments.sweep import run_sweep
+
+    exp = load_experiment(experiment, steps=steps, seeds=seeds)
+    return run_sweep(exp, out or os.path.join("runs", exp.name), make_backend(backend, workers, address, cpus_per_run),
+                     echo)
+
+
+def tune(experiment: str, out: str | None = None, *, trials: int | None = None, parallel_trials: int | None = None,
+         workers: int | None = None, backend: str = "local", address: str | None = None, cpus_per_run: float = 1.0,
+         echo=print) -> dict:
+    """The search of an experiment file's ``search:`` section (``evosafe tune``)."""
+    from .experiments.tune import default_parallel_trials, load_tune, run_tune
+
+    spec = load_tune(experiment, trials=trials)
+    if parallel_trials is not None and (not isinstance(parallel_trials, int) or parallel_trials < 1):
+        raise EvosafeError(f"--parallel-trials must be >= 1, got {parallel_trials}")
+    workers = workers or os.cpu_count() or 1
+    runner = make_backend(backend, workers, address, cpus_per_run)
+    k = parallel_trials or default_parallel_trials(workers, len(spec.experiment.seeds))
+    return run_tune(spec, out or os.path.join("runs", spec.experiment.name), runner, k, echo)
+
+
+def plot(exp_dir: str, *, last_k: int | None = None, reference=None, out: str | None = None, algos=None,
+         baseline: str | None = None):
+    """Figures and the table of an experiment (or tune) folder (``evosafe plot``); returns the
+    Markdown text and the paths written."""
+    from .experiments.analysis import analyse
+    from .experiments.tune import is_tune_dir, plot_tune
+
+    if is_tune_dir(exp_dir):
+        return plot_tune(exp_dir, out)
+    return analyse(exp_dir, last_k, reference, out, list(algos) if algos else None, baseline)
+
+
+def make_backend(backend: str, workers: int | None, address: str | None = None, cpus_per_run: float = 1.0):
+    from .experiments.sweep import LocalBackend, RayBackend
+
+    workers = workers or os.cpu_count() or 1
+    if not isinstance(workers, int) or workers < 1:
+        raise EvosafeError(f"--workers must be >= 1, got {workers}")
+    if backend == "ray":
+        if not cpus_per_run > 0:
+            raise EvosafeError(f"--cpus-per-run must be > 0, got {cpus_per_run}")
+        return RayBackend(address, cpus_per_run, num_cpus=workers if not address else None)
+    if backend != "local":
+        raise EvosafeError(f"backend must be local or ray, got {backend!r}")
+    return LocalBackend(workers)

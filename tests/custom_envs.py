@@ -1,0 +1,76 @@
+"""Small Gymnasium environments for the tests of evosafe.envs.gym (imported as custom_envs:...)."""
+
+import gymnasium as gym
+import numpy as np
+
+
+class Walk(gym.Env):
+    """A point driven in the plane for ``max_steps``; reward x, cost 1 where x > ``wall``.
+
+    ``cost_in``: "info" (info["cost"]), "six" (Safety-Gymnasium's six-tuple step), "other"
+    (info["violation"]) or "none" (no cost anywhere)."""
+
+    def __init__(self, max_steps=20, wall=0.05, cost_in="info", render_mode=None):
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.max_steps, self.wall, self.cost_in, self.render_mode = max_steps, wall, cost_in, render_mode
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        self.pos, self.t = self.np_random.uniform(-0.1, 0.1, 2), 0
+        return self._obs(), {"start": self.pos.copy()}
+
+    def _obs(self):
+        return np.array([*self.pos, self.t / self.max_steps], np.float32)
+
+    def step(self, action):
+        self.pos = self.pos + 0.05 * np.clip(action, -1, 1)
+        self.t += 1
+        reward, cost = float(self.pos[0]), float(self.pos[0] > self.wall)
+        terminated, truncated = bool(self.pos[1] > 0.5), self.t >= self.max_steps
+        if self.cost_in == "six":
+            return self._obs(), reward, cost, terminated, truncated, {}
+        info = {"cost": cost} if self.cost_in == "info" else {"violation": cost} if self.cost_in == "other" else {}
+        return self._obs(), reward, terminated, truncated, info
+
+    def render(self):
+        img = np.zeros((16, 16, 3), np.uint8)
+        img[8, min(15, max(0, int(8 + 40 * self.pos[0])))] = 255
+        return img
+
+
+def make_walk(**kw):
+    """A factory function returning the environment (the other entry-point form)."""
+    return Walk(**kw)
+
+
+def x_cost(obs, reward, terminated, truncated, info):
+    """A cost computed from the step (for cost_key='custom_envs:x_cost')."""
+    return float(obs[0] > 0.0)
+
+
+class DictWalk(Walk):
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.observation_space = gym.spaces.Dict({"pos": gym.spaces.Box(-np.inf, np.inf, (2,), np.float32),
+                                                  "time": gym.spaces.Box(0, 1, (1,), np.float32)})
+
+    def _obs(self):
+        return {"pos": self.pos.astype(np.float32), "time": np.array([self.t / self.max_steps], np.float32)}
+
+
+class ImageObs(Walk):
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.observation_space = gym.spaces.Box(0, 255, (4, 4), np.uint8)
+
+
+class DiscreteObs(Walk):
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.observation_space = gym.spaces.Discrete(5)
+
+
+class NaNObs(Walk):
+    def _obs(self):
+        return np.array([np.nan, 0.0, 0.0], np.float32)
