@@ -231,3 +231,19 @@ def test_the_readme_example_is_the_shipped_file_and_runs(tmp_path):
             "--steps-per-epoch", "1000", "--cost-limit", "5", "--run-dir", "cli-run", "--no-progress", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "done: 4000 steps" in r.stdout and (tmp_path / "cli-run" / "checkpoints" / "latest.pt").exists()
+
+
+def test_a_custom_task_in_an_experiment_file_sweeps_plots_and_renders(tmp_path):
+    exp = {"name": "walk", "env": "custom_envs:Walk", "seeds": 2, "steps": 640, "common": TINY,
+           "algorithms": {"ppo": {}, "ppo-lag": {}}}
+    (tmp_path / "e.yaml").write_text(yaml.safe_dump(exp))
+    out = tmp_path / "out"
+    r = cli("sweep", str(tmp_path / "e.yaml"), "--out", str(out), "--workers", "2", "--plot")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (out / "ppo-lag" / "custom_envs_Walk" / "seed-1" / "checkpoints" / "latest.pt").exists()
+    table = (out / "results.md").read_text()
+    assert "| custom_envs_Walk | ppo | 2 |" in table and "| custom_envs_Walk | ppo-lag | 2 |" in table
+    run = out / "ppo" / "custom_envs_Walk" / "seed-0"
+    r = cli("render", str(run), "--out", str(tmp_path / "walk.gif"))
+    assert r.returncode == 0, r.stderr
+    assert "custom_envs:Walk: 20 steps" in r.stdout and (tmp_path / "walk.gif").stat().st_size > 0

@@ -93,6 +93,8 @@ def cmd_envs(args) -> int:
             print(f"  {name}")
     else:
         print("Safety-Gymnasium: any Safety-Gymnasium id, e.g. SafetyPointGoal1-v0, SafetyDoggoGoal1-v0 (--all lists them)")
+    print("Gymnasium: any registered id or entry point package.module:factory with continuous actions and a cost "
+          "(info[\"cost\"], a six-value step, or --env-options cost_key=KEY)")
     return 0
 
 
