@@ -144,7 +144,7 @@ def test_atomic_checkpoint_survives_a_failed_write(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         ckpt.save(path, {"x": torch.zeros(3)})
     monkeypatch.undo()
-    assert torch.equal(ckpt.load(path)["x"], torch.ones(3))
+    assert torch.equal(torch.load(path, weights_only=True)["x"], torch.ones(3))  # the old file, whole
     assert os.listdir(tmp_path) == ["c.pt"]
 
 

@@ -14,7 +14,8 @@ import yaml
 
 from evosafe.errors import EvosafeError
 from evosafe.experiments.spec import load_experiment
-from evosafe.experiments.tune import FolderLock, default_parallel_trials, load_tune, open_study, rank_front
+from evosafe.experiments.tune import default_parallel_trials, load_tune, open_study, rank_front
+from evosafe.trainer import FolderLock
 
 TINY = {"num_envs": 4, "steps_per_epoch": 256, "batch_size": 128, "update_iters": 1, "tensorboard": False,
         "env_options": {"max_steps": 64}, "cost_limit": 5.0, "evo_every": 2, "sens_batch": 8, "eval_episodes": 1,
@@ -207,9 +208,9 @@ def test_one_search_per_folder(tmp_path):
     path = write(tmp_path / "e.yaml")
     out = tmp_path / "out"
     out.mkdir()
-    with FolderLock(str(out)):
+    with FolderLock(str(out), "tune.lock", "evosafe tune"):
         r = cli("tune", path, "--out", str(out))
-    assert r.returncode == 2 and f"being searched by evosafe tune (pid {os.getpid()})" in r.stderr
+    assert r.returncode == 2 and f"is in use by evosafe tune (pid {os.getpid()})" in r.stderr
     assert sorted(os.listdir(out)) == ["tune.lock"]
 
 

@@ -84,7 +84,7 @@ def train(algo: str | None = None, env: str | None = None, steps: int | None = N
     """
     from . import checkpoint as ckpt
     from .config import dump_yaml, make_config
-    from .trainer import Trainer, check_new_run, checkpoint_path, init_run_dir, load_run_config
+    from .trainer import RunLock, Trainer, check_new_run, checkpoint_path, init_run_dir, load_run_config
 
     say = echo or (lambda _msg: None)
     if resume is not None:
@@ -99,23 +99,38 @@ def train(algo: str | None = None, env: str | None = None, steps: int | None = N
         path = checkpoint_path(resume)
         if not os.path.exists(path):
             raise EvosafeError(f"{resume} has no checkpoint to resume from (expected {path})")
+        state = ckpt.load(path)
         trainer = Trainer(cfg)
-        trainer.load_state_dict(ckpt.load(path))
+        try:
+            trainer.check_belongs(state, path)
+            trainer.load_state_dict(state)
+        except BaseException:
+            trainer.close()
+            raise
         if trainer.finished():
             say(f"{resume}: already finished ({trainer.epoch} epochs); nothing to do")
-            trainer.env.close()
+            trainer.close()
             return _result(cfg.run_dir, resumed=True, already_finished=True)
-        if steps is not None:
-            ckpt.atomic_write_text(os.path.join(resume, "config.yaml"), dump_yaml(cfg))
     else:
         cfg = make_config(_run_config(algo, env, steps, seed, run_dir, config, options))
         check_new_run(cfg, overwrite)
         trainer = Trainer(cfg)  # checks the algorithm and builds the environment before anything is written
-        init_run_dir(cfg)
-    evo = f", evolve={cfg.evolve} every {cfg.evo_every} epochs" if cfg.evolve != "none" else ""
-    say(f"training {cfg.algo} on {cfg.env}, seed {cfg.seed}: {cfg.steps} steps, epochs of {cfg.steps_per_epoch}{evo} "
-        f"-> {cfg.run_dir}")
-    row = trainer.train(resume=resume is not None, progress=progress)
+    try:
+        lock = RunLock(cfg.run_dir).__enter__()
+    except BaseException:
+        trainer.close()
+        raise
+    try:
+        if resume is None:
+            init_run_dir(cfg)
+        elif steps is not None:
+            ckpt.atomic_write_text(os.path.join(resume, "config.yaml"), dump_yaml(cfg))
+        evo = f", evolve={cfg.evolve} every {cfg.evo_every} epochs" if cfg.evolve != "none" else ""
+        say(f"training {cfg.algo} on {cfg.env}, seed {cfg.seed}: {cfg.steps} steps, epochs of {cfg.steps_per_epoch}"
+            f"{evo} -> {cfg.run_dir}")
+        row = trainer.train(resume=resume is not None, progress=progress)
+    finally:
+        lock.__exit__(None, None, None)
     say(f"done: {row['TotalEnvSteps']} steps, EpRet {row['Metrics/EpRet']:.3f}, EpCost {row['Metrics/EpCost']:.3f}, "
         f"{row['Time/Total']:.1f} s")
     note = trainer.evolution.summary() if trainer.evolution else None
@@ -129,10 +144,9 @@ def _result(run_dir: str, **kw) -> TrainResult:
 
     r = run_result(run_dir, 10)
     if r is None:  # no finished episode yet (a very short run): the figures are NaN
-        import csv
+        from .logging import read_rows
 
-        with open(os.path.join(run_dir, "progress.csv"), newline="", encoding="utf-8") as fh:
-            last = list(csv.DictReader(fh))[-1]
+        last = read_rows(os.path.join(run_dir, "progress.csv"))[-1]
         r = {"return": float("nan"), "cost": float("nan"), "train_steps": int(float(last["TotalEnvSteps"])),
              "eval_steps": int(float(last.get("Evo/EvalSteps") or 0)), "train_time": float(last["Time/Total"])}
     return TrainResult(run_dir, r["return"], r["cost"], r["train_steps"], r["eval_steps"], r["train_time"], **kw)

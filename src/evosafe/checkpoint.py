@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import warnings
 
 import numpy as np
 import torch
@@ -18,43 +19,90 @@ import torch
 from .errors import EvosafeError
 
 
-def atomic_write_bytes(path: str, data: bytes) -> None:
+def _replace_atomically(path: str, write) -> None:
+    """``write(fh)`` into ``path + .tmp-PID``, flushed to disk, then renamed over ``path``; the
+    temporary file is removed whatever happens, and an OS error is one line naming the path."""
     tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as e:
+        raise EvosafeError(f"cannot write {path}: {e.strerror or e}") from None
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def atomic_write_bytes(path: str, data: bytes) -> None:
+    _replace_atomically(path, lambda fh: fh.write(data))
 
 
 def atomic_write_text(path: str, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def remove_leftovers(folder: str) -> list[str]:
+    """Delete the temporary files of writes interrupted by a kill (``*.tmp-PID``) in ``folder``."""
+    gone = []
+    if os.path.isdir(folder):
+        for name in os.listdir(folder):
+            if ".tmp-" in name and name.rsplit(".tmp-", 1)[1].split(".")[0].isdigit():
+                os.remove(os.path.join(folder, name))
+                gone.append(name)
+    return gone
+
+
+FORMAT = "evosafe-checkpoint-1"
+REQUIRED = ("config", "epoch", "total_steps", "finished", "agent", "algo", "episodes")
+
+
 def save(path: str, state: dict) -> None:
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = f"{path}.tmp-{os.getpid()}"
     try:
-        with open(tmp, "wb") as fh:
-            torch.save(state, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    except OSError as e:
+        raise EvosafeError(f"cannot write {path}: {e.strerror or e}") from None
+    _replace_atomically(path, lambda fh: torch.save(state, fh))
 
 
 def load(path: str) -> dict:
+    """An evosafe checkpoint, loaded without running code (``weights_only``) and checked for its
+    format and keys; every failure is one :class:`EvosafeError` naming the file."""
     try:
-        return torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # torch's notes on pickle protocols are not the user's business
+            warnings.simplefilter("ignore")
+            state = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:
         raise EvosafeError(f"no checkpoint at {path}") from None
+    except IsADirectoryError:
+        raise EvosafeError(f"{path} is a directory, not a checkpoint") from None
     except pickle.UnpicklingError as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else "unsupported content"
         raise EvosafeError(f"refusing to load {path}: not a plain-data evosafe checkpoint ({first[:160]})") from None
-    except (RuntimeError, EOFError) as e:
-        raise EvosafeError(f"cannot read checkpoint {path}: {str(e).splitlines()[0][:160]}") from None
+    except Exception as e:  # noqa: BLE001 - truncated, empty or foreign files fail in many ways
+        text = str(e).strip().splitlines()[0][:160] if str(e).strip() else type(e).__name__
+        raise EvosafeError(f"cannot read checkpoint {path}: {text}") from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise EvosafeError(f"{path} is not an evosafe checkpoint (no {FORMAT!r} format mark)")
+    missing = [k for k in REQUIRED if k not in state]
+    if missing or not isinstance(state["config"], dict):
+        raise EvosafeError(f"{path} is an incomplete evosafe checkpoint (missing {', '.join(missing) or 'config'})")
+    return state
+
+
+def first_non_finite(tree, prefix: str = "") -> str | None:
+    """The path of the first floating-point tensor in ``tree`` (nested dicts and lists) holding
+    NaN or infinity, else None: weights and optimiser moments must never be saved like that."""
+    if isinstance(tree, torch.Tensor):
+        return prefix if tree.is_floating_point() and not torch.isfinite(tree).all() else None
+    items = tree.items() if isinstance(tree, dict) else enumerate(tree) if isinstance(tree, (list, tuple)) else ()
+    for k, v in items:
+        bad = first_non_finite(v, f"{prefix}.{k}" if prefix else str(k))
+        if bad:
+            return bad
+    return None
 
 
 def arrays_to_tensors(d: dict) -> dict:

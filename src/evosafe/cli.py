@@ -121,6 +121,38 @@ def cmd_preview(args) -> int:
     return 0
 
 
+def _int(lo: int, hi: int | None = None):
+    """An argparse type: an integer in [lo, hi], else a one-line usage error (exit status 2)."""
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if v < lo or (hi is not None and v > hi):
+            raise argparse.ArgumentTypeError(f"{v} is not an integer from {lo} to {hi}" if hi is not None
+                                             else f"{v} is not an integer >= {lo}")
+        return v
+
+    return parse
+
+
+def _finite(positive: bool = False):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not np.isfinite(v) or (positive and v <= 0):
+            raise argparse.ArgumentTypeError(f"{text} is not a {'positive' if positive else 'finite'} number")
+        return v
+
+    return parse
+
+
+MAX_EPISODES = 10_000  # evaluation episodes run side by side in one batched environment
+MAX_STEPS = 1_000_000  # frames of a preview or render
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage mistake is one line (and exit status 2), like every other error."""
 
@@ -139,11 +171,11 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("preview", help="render one episode of an environment (random or scripted policy)")
     v.add_argument("env", help="environment id, e.g. TurtleBot3Nav-v0")
     v.add_argument("--out", default="preview.gif", help="output .gif, .mp4, or .png for the last frame (default: %(default)s)")
-    v.add_argument("--steps", type=int, default=300, help="maximum steps (default: %(default)s)")
-    v.add_argument("--seed", type=int, default=0, help="episode seed (default: %(default)s)")
+    v.add_argument("--steps", type=_int(1, MAX_STEPS), default=300, help="maximum steps (default: %(default)s)")
+    v.add_argument("--seed", type=_int(0), default=0, help="episode seed (default: %(default)s)")
     v.add_argument("--policy", choices=["random", "goal-seeking"], default="random",
                    help="random actions, or TurtleBot3Nav's scripted go-to-goal controller (default: %(default)s)")
-    v.add_argument("--fps", type=int, default=10, help="frames per second (default: %(default)s)")
+    v.add_argument("--fps", type=_int(1, 240), default=10, help="frames per second (default: %(default)s)")
     v.add_argument("--env-options", nargs="+", metavar="KEY=VALUE", help="environment options")
     v.set_defaults(func=cmd_preview)
 
@@ -151,17 +183,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("eval", help="run a trained policy for N episodes; mean and std of return and cost")
     ev.add_argument("run_dir")
-    ev.add_argument("--episodes", type=int, default=10, help="episodes (default: %(default)s)")
-    ev.add_argument("--seed", type=int, default=10_000, help="seed of the first episode (default: %(default)s)")
+    ev.add_argument("--episodes", type=_int(1, MAX_EPISODES), default=10, help="episodes (default: %(default)s)")
+    ev.add_argument("--seed", type=_int(0), default=10_000, help="seed of the first episode (default: %(default)s)")
     ev.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean action")
     ev.set_defaults(func=cmd_eval)
 
     rd = sub.add_parser("render", help="write a GIF/MP4 of one episode of a trained policy")
     rd.add_argument("run_dir")
     rd.add_argument("--out", default="", help="output .gif, .mp4 or .png (default: RUN_DIR/episode.gif)")
-    rd.add_argument("--seed", type=int, default=10_000, help="episode seed (default: %(default)s)")
-    rd.add_argument("--steps", type=int, default=1000, help="maximum steps (default: %(default)s)")
-    rd.add_argument("--fps", type=int, default=20, help="frames per second (default: %(default)s)")
+    rd.add_argument("--seed", type=_int(0), default=10_000, help="episode seed (default: %(default)s)")
+    rd.add_argument("--steps", type=_int(1, MAX_STEPS), default=1000, help="maximum steps (default: %(default)s)")
+    rd.add_argument("--fps", type=_int(1, 240), default=20, help="frames per second (default: %(default)s)")
     rd.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean action")
     rd.set_defaults(func=cmd_render)
 
@@ -169,8 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("experiment", help="experiment YAML (see experiments/)")
     sw.add_argument("--out", default="", help="experiment folder (default: runs/<experiment name>)")
     _add_backend_args(sw)
-    sw.add_argument("--steps", type=int, default=None, help="override the experiment's budget per run")
-    sw.add_argument("--seeds", type=int, default=None, help="override the experiment's seeds with 0..N-1")
+    sw.add_argument("--steps", type=_int(1), default=None, help="override the experiment's budget per run")
+    sw.add_argument("--seeds", type=_int(1, 100_000), default=None, help="override the experiment's seeds with 0..N-1")
     sw.add_argument("--plot", action="store_true", help="run `evosafe plot` on the folder afterwards")
     sw.set_defaults(func=cmd_sweep)
 
@@ -178,12 +210,12 @@ def build_parser() -> argparse.ArgumentParser:
                                      "restartable; the file's search: section)")
     tu.add_argument("experiment", help="experiment YAML with a search: section (see experiments/tune_*.yaml)")
     tu.add_argument("--out", default="", help="search folder (default: runs/<experiment name>)")
-    tu.add_argument("--trials", type=int, default=None,
+    tu.add_argument("--trials", type=_int(1), default=None,
                     help="trials the study should hold when done, complete or failed (default: the file's tune.trials, "
                          "else 40); a larger number extends a finished search")
-    tu.add_argument("--parallel-trials", type=int, default=None,
+    tu.add_argument("--parallel-trials", type=_int(1, 1024), default=None,
                     help="trials asked and trained at once (default: enough to keep the workers busy)")
-    tu.add_argument("--export-best", type=int, default=None, metavar="K",
+    tu.add_argument("--export-best", type=_int(1), default=None, metavar="K",
                     help="train nothing: write the first K non-dominated trials as experiment files in OUT/best/")
     _add_backend_args(tu)
     tu.add_argument("--plot", action="store_true", help="run `evosafe plot` on the folder afterwards")
@@ -192,8 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="Pareto frontiers, learning curves and the results table of an experiment folder "
                                      "(of a tune folder: every trial, the front, the reference seeds, importances)")
     pl.add_argument("exp_dir")
-    pl.add_argument("--last-k", type=int, default=None, help="epochs averaged for 'at convergence' (default: 10)")
-    pl.add_argument("--reference", type=float, nargs=2, metavar=("COST", "RETURN"), default=None,
+    pl.add_argument("--last-k", type=_int(1), default=None, help="epochs averaged for 'at convergence' (default: 10)")
+    pl.add_argument("--reference", type=_finite(), nargs=2, metavar=("COST", "RETURN"), default=None,
                     help="hypervolume reference point (default: worst cost and return over the runs)")
     pl.add_argument("--algos", default="", help="comma-separated algorithm names to include (default: all)")
     pl.add_argument("--baseline", default=None, help="algorithm the others are compared with (default: ppo if present)")
@@ -209,9 +241,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_backend_args(p) -> None:
     p.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes or Ray (default: %(default)s)")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local: runs at a time (default: cores, %(default)s)")
+    p.add_argument("--workers", type=_int(1, 4096), default=os.cpu_count() or 1, help="local: runs at a time (default: cores, %(default)s)")
     p.add_argument("--address", default=None, help="ray: address of an existing cluster (default: start a local Ray)")
-    p.add_argument("--cpus-per-run", type=float, default=1.0, help="ray: CPUs each run asks for (default: %(default)s)")
+    p.add_argument("--cpus-per-run", type=_finite(positive=True), default=1.0, help="ray: CPUs each run asks for (default: %(default)s)")
 
 
 # -- train / eval / render / export ------------------------------------------------------------
@@ -351,20 +383,35 @@ def cmd_export(args) -> int:
     return 0
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM (a scheduler, `kill`, a sweep ending) is handled like Ctrl-C
+
+
 def main(argv=None) -> int:
+    import signal
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return args.func(args)
     except EvosafeError as e:
-        print(f"evosafe: error: {e}", file=sys.stderr)
+        print(f"evosafe: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    except OSError as e:  # a path that cannot be read or written: the user's to fix
+        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        print(f"evosafe: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("evosafe: interrupted", file=sys.stderr)
+        run = getattr(args, "resume", None) or getattr(args, "run_dir", None)
+        hint = f" (continue with: evosafe train --resume {run})" if args.command == "train" and run else ""
+        print(f"evosafe: interrupted{hint}", file=sys.stderr)
         return 130
     except BrokenPipeError:  # output piped into `head` and the like
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

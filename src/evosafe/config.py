@@ -13,6 +13,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
 import yaml
 
 from .errors import EvosafeError
@@ -184,40 +185,51 @@ FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 _DEFAULTS = TrainConfig()
 
 
-def _coerce(name: str, value):
-    """Check a value from YAML or the command line against the field's type."""
-    default = getattr(_DEFAULTS, name)
+def coerce_like(name: str, value, default, where: str = ""):
+    """``value`` checked against the type of ``default`` (the field's declaration): bools are
+    true/false, ints integers, floats finite numbers, lists and mappings of their kind; the one
+    place every option from YAML, the command line or the Python API is type-checked."""
+    label = f"{where}option {name}" if where else name
     if isinstance(default, bool):
         if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
             return value.lower() in ("true", "1", "yes")
-        if not isinstance(value, bool):
-            raise EvosafeError(f"{name} must be true or false, got {value!r}")
-        return value
+        if not isinstance(value, (bool, np.bool_)):
+            raise EvosafeError(f"{label} must be true or false, got {value!r}")
+        return bool(value)
     if isinstance(default, int):
         if isinstance(value, float) and value.is_integer():
             value = int(value)
+        if isinstance(value, np.integer):
+            value = int(value)
         if not isinstance(value, int) or isinstance(value, bool):
-            raise EvosafeError(f"{name} must be an integer, got {value!r}")
+            raise EvosafeError(f"{label} must be an integer, got {value!r}")
         return value
     if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise EvosafeError(f"{name} must be a number, got {value!r}")
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise EvosafeError(f"{label} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise EvosafeError(f"{label} must be a finite number, got {value!r}")
         return float(value)
-    if isinstance(default, list):
-        if isinstance(value, int):
+    if isinstance(default, (list, tuple)):
+        if isinstance(value, int) and not isinstance(value, bool):
             value = [value]
         if not isinstance(value, (list, tuple)):
-            raise EvosafeError(f"{name} must be a list, got {value!r}")
-        return list(value)
+            raise EvosafeError(f"{label} must be a list, got {value!r}")
+        return type(default)(value)
     if isinstance(default, dict):
         if value is None:
             return {}
         if not isinstance(value, dict):
-            raise EvosafeError(f"{name} must be a mapping, got {value!r}")
+            raise EvosafeError(f"{label} must be a mapping, got {value!r}")
         return dict(value)
-    if not isinstance(value, str):
-        raise EvosafeError(f"{name} must be a string, got {value!r}")
+    if isinstance(default, str) and not isinstance(value, str):
+        raise EvosafeError(f"{label} must be a string, got {value!r}")
     return value
+
+
+def _coerce(name: str, value):
+    """Check a value from YAML, the command line or the API against the field's type."""
+    return coerce_like(name, value, getattr(_DEFAULTS, name))
 
 
 def make_config(overrides: dict, extra_fields: dict | None = None) -> TrainConfig:
@@ -245,6 +257,8 @@ def load_yaml(path: str) -> dict:
             data = yaml.safe_load(fh) or {}
     except OSError as e:
         raise EvosafeError(f"cannot read config file {path}: {e.strerror}") from None
+    except (UnicodeDecodeError, ValueError) as e:
+        raise EvosafeError(f"config file {path} is not a text file ({type(e).__name__})") from None
     except yaml.YAMLError as e:
         raise EvosafeError(f"config file {path} is not valid YAML: {str(e).splitlines()[0]}") from None
     if not isinstance(data, dict):

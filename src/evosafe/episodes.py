@@ -23,8 +23,9 @@ def load_agent(run_dir: str):
     if not os.path.exists(path):
         raise EvosafeError(f"{run_dir} has no checkpoint yet (expected {path})")
     state = ckpt.load(path)
-    if not isinstance(state, dict) or state.get("format") != "evosafe-checkpoint-1":
-        raise EvosafeError(f"{path} is not an evosafe checkpoint")
+    bad = ckpt.first_non_finite(state.get("agent", {}))
+    if bad:
+        raise EvosafeError(f"{path} holds a policy with NaN or infinite numbers ({bad}); refusing to use it")
     cfg = make_config({k: v for k, v in state["config"].items()})
     env = make_env(cfg.env, num_envs=1, seed=0, **cfg.env_options)
     agent = Agent(env.single_observation_space.shape[0], env.single_action_space.shape[0], cfg, cfg.num_envs)

@@ -12,6 +12,38 @@ import time
 from .checkpoint import atomic_write_text
 
 
+def read_rows(path: str) -> list[dict]:
+    """The rows of a run's CSV log (``progress.csv``, ``evolution.csv``) as dicts, checked: a
+    repeated header, a row with too few or too many fields, or a value that is not a number is a
+    one-line :class:`EvosafeError` naming the file and the line (e.g. two writers interleaved)."""
+    from .errors import EvosafeError
+
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            lines = list(csv.reader(fh))
+    except OSError as e:
+        raise EvosafeError(f"cannot read {path}: {e.strerror or e}") from None
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise EvosafeError(f"{path} is not a readable CSV file: {e}") from None
+    if not lines:
+        return []
+    header, rows = lines[0], []
+    for n, line in enumerate(lines[1:], start=2):
+        if line == header:
+            raise EvosafeError(f"{path}, line {n}: a second header (two writers on one run?); the file is damaged")
+        if len(line) != len(header):
+            raise EvosafeError(f"{path}, line {n}: {len(line)} fields where the header has {len(header)}; "
+                               "the file is damaged")
+        for k, v in zip(header, line):
+            if v not in ("", "nan", "inf", "-inf"):
+                try:
+                    float(v)
+                except ValueError:
+                    raise EvosafeError(f"{path}, line {n}: {k} is {v!r}, not a number; the file is damaged") from None
+        rows.append(dict(zip(header, line)))
+    return rows
+
+
 class CSVLog:
     """Append-only CSV whose columns are fixed by its first row; rows past an epoch can be dropped."""
 
@@ -27,9 +59,7 @@ class CSVLog:
         """Keep only rows whose ``column`` is <= ``value`` (the rows a checkpoint already covers)."""
         if not os.path.exists(self.path):
             return
-        with open(self.path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
-        keep = [r for r in rows if float(r[column]) <= value]
+        keep = [r for r in read_rows(self.path) if float(r[column]) <= value]
         buf = io.StringIO()
         if self.columns:
             w = csv.DictWriter(buf, fieldnames=self.columns)

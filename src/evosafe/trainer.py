@@ -56,7 +56,7 @@ def check_new_run(cfg: TrainConfig, overwrite: bool) -> str:
     run_dir = cfg.run_dir or default_run_dir(cfg)
     if os.path.exists(run_dir) and not os.path.isdir(run_dir):
         raise EvosafeError(f"{run_dir} exists and is not a directory; choose another --run-dir")
-    if os.path.isdir(run_dir) and os.listdir(run_dir):
+    if os.path.isdir(run_dir) and set(os.listdir(run_dir)) - {RunLock.NAME}:
         if not is_run_dir(run_dir):
             raise EvosafeError(f"{run_dir} exists and is not an evosafe run directory; choose another --run-dir")
         if not overwrite:
@@ -78,6 +78,59 @@ def init_run_dir(cfg: TrainConfig) -> None:
     ckpt.atomic_write_text(os.path.join(cfg.run_dir, "config.yaml"), dump_yaml(cfg))
 
 
+class FolderLock:
+    """The owner of a folder: an exclusive ``flock`` on ``FOLDER/<name>`` held while a process
+    works there, released by the kernel when that process ends however it ends. Another process
+    asking for it is refused in one line naming the holder (``who`` and its PID)."""
+
+    def __init__(self, folder: str, name: str = ".lock", who: str = "evosafe"):
+        self.folder, self.name, self.who, self.fh = folder, name, who, None
+
+    def __enter__(self):
+        import fcntl
+
+        try:
+            os.makedirs(self.folder, exist_ok=True)
+            self.fh = open(os.path.join(self.folder, self.name), "a+", encoding="utf-8")
+        except OSError as e:
+            raise EvosafeError(f"cannot use {self.folder}: {e.strerror or e}") from None
+        try:
+            fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self.fh.seek(0)
+            holder = self.fh.read().strip() or "another process"
+            self.fh.close()
+            raise EvosafeError(f"{self.folder} is in use by {holder}; wait for it to end or stop it") from None
+        self.fh.seek(0)
+        self.fh.truncate()
+        self.fh.write(f"{self.who} (pid {os.getpid()})")
+        self.fh.flush()
+        return self
+
+    def __exit__(self, *exc):
+        import fcntl
+
+        fcntl.flock(self.fh, fcntl.LOCK_UN)
+        self.fh.close()
+
+
+class RunLock(FolderLock):
+    """A run directory's owner (``RUN_DIR/.lock``): a second ``evosafe train`` there, new,
+    ``--overwrite`` or ``--resume``, is refused. Taking it also removes the temporary files of
+    writes that a kill interrupted."""
+
+    NAME = ".lock"
+
+    def __init__(self, run_dir: str):
+        super().__init__(run_dir, self.NAME, "evosafe")
+
+    def __enter__(self):
+        super().__enter__()
+        ckpt.remove_leftovers(self.folder)
+        ckpt.remove_leftovers(os.path.dirname(checkpoint_path(self.folder)))
+        return self
+
+
 def _finished(run_dir: str) -> bool:
     p = checkpoint_path(run_dir)
     return os.path.exists(p) and bool(ckpt.load(p).get("finished", False))
@@ -86,7 +139,12 @@ def _finished(run_dir: str) -> bool:
 def load_run_config(run_dir: str) -> TrainConfig:
     if not is_run_dir(run_dir):
         raise EvosafeError(f"{run_dir} is not an evosafe run directory (no config.yaml)")
-    data = load_yaml(os.path.join(run_dir, "config.yaml"))
+    path = os.path.join(run_dir, "config.yaml")
+    data = load_yaml(path)
+    missing = [k for k in ("algo", "env") if k not in data]
+    if missing:
+        raise EvosafeError(f"{path} is damaged: it does not name the run's {' and '.join(missing)} (evosafe writes every "
+                           "option there); restore it or train anew")
     data["run_dir"] = run_dir
     return make_config(data)
 
@@ -132,8 +190,9 @@ class Trainer:
         except NotImplementedError:
             env_state = None
         return {
-            "format": "evosafe-checkpoint-1",
+            "format": ckpt.FORMAT,
             "config": self.cfg.to_dict(),
+            "spaces": self.spaces(),
             "epoch": self.epoch,
             "total_steps": self.total_steps,
             "elapsed": self.elapsed,
@@ -147,6 +206,26 @@ class Trainer:
             "env": env_state,
             "evolution": self.evolution.state_dict() if self.evolution else None,
         }
+
+    def spaces(self) -> dict:
+        return {"obs": list(self.env.single_observation_space.shape), "act": list(self.env.single_action_space.shape)}
+
+    def check_belongs(self, s: dict, path: str) -> None:
+        """Refuse a checkpoint written for another run: every option but ``steps`` and ``run_dir``
+        must be the run's (``config.yaml``), and the environment's spaces the same."""
+        from .config import FIELDS
+
+        stored = s["config"]
+        mine = self.cfg.to_dict()
+        diff = [k for k in FIELDS if k not in ("steps", "run_dir") and k in stored and stored[k] != mine[k]]
+        if diff:
+            k = diff[0]
+            more = f" and {len(diff) - 1} more option(s)" if len(diff) > 1 else ""
+            raise EvosafeError(f"{path} does not belong to this run: {k} is {stored[k]!r} in the checkpoint but "
+                               f"{mine[k]!r} in config.yaml{more}; restore the run's config.yaml or train anew")
+        if "spaces" in s and s["spaces"] != self.spaces():
+            raise EvosafeError(f"{path} was written for observation/action shapes {s['spaces']}, but {self.cfg.env} "
+                               f"has {self.spaces()}")
 
     def load_state_dict(self, s: dict) -> None:
         self.epoch, self.total_steps, self.elapsed = s["epoch"], s["total_steps"], s["elapsed"]
@@ -163,6 +242,13 @@ class Trainer:
         else:
             warnings.warn(f"{self.cfg.env} cannot restore its episode state: resuming with fresh episodes")
             self.obs, _ = self.env.reset(seed=self.cfg.seed + 1_000_003 * self.epoch)
+
+    def check_finite(self) -> None:
+        """Weights, normaliser statistics and optimiser moments after an epoch's update (and
+        evolutionary step) must be finite; otherwise training stops before they can be saved."""
+        bad = ckpt.first_non_finite({"agent": self.agent.state_dict(), "algorithm": self.algo.state_dict()})
+        if bad:
+            raise NonFinite(f"the update left NaN or infinite numbers in {bad}")
 
     def save(self, finished: bool = False) -> None:
         ckpt.save(checkpoint_path(self.cfg.run_dir), self.state_dict(finished))
@@ -199,10 +285,14 @@ class Trainer:
                 bar.close()
             if tb:
                 tb.close()
-            self.env.close()
-            if self.evolution:
-                self.evolution.close()
+            self.close()
         return row
+
+    def close(self) -> None:
+        """Close the environments (the training one, the population's)."""
+        self.env.close()
+        if self.evolution:
+            self.evolution.close()
 
     def run_epoch(self) -> dict:
         cfg = self.cfg
@@ -222,6 +312,7 @@ class Trainer:
             if self.evolution.ready(self.epoch):
                 gen = self.evolution.run(self.epoch, data["obs"], cfg.run_dir)
             row.update(self.evolution.progress_columns(gen))
+        self.check_finite()
         t2 = time.perf_counter()
         self.epoch += 1
         self.elapsed += t2 - t0

@@ -102,13 +102,19 @@ class TurtleBot3Config:
 
     @classmethod
     def from_options(cls, options: dict) -> "TurtleBot3Config":
-        names = {f.name for f in dataclasses.fields(cls)}
+        from ..config import coerce_like
+
+        fields = {f.name: f for f in dataclasses.fields(cls)}
         for key in options:
-            if key not in names:
+            if key not in fields:
                 raise EvosafeError(
-                    f"TurtleBot3Nav-v0: unknown option {key!r}; valid options: {', '.join(sorted(names))}"
+                    f"TurtleBot3Nav-v0: unknown option {key!r}; valid options: {', '.join(sorted(fields))}"
                 )
-        return cls(**options)
+        values = {}
+        for key, value in options.items():  # each value against its field's declared default
+            default = fields[key].default if fields[key].default is not dataclasses.MISSING else None
+            values[key] = value if default is None else coerce_like(key, value, default, "TurtleBot3Nav-v0: ")
+        return cls(**values)
 
 
 def _parse_obstacles(spec, half):

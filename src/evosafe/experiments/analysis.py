@@ -19,7 +19,6 @@ reward-cost front against a stated reference point).
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 import warnings
@@ -30,6 +29,7 @@ import yaml
 
 from .. import checkpoint as ckpt
 from ..errors import EvosafeError
+from ..logging import read_rows
 
 
 def find_runs(root: str) -> list[dict]:
@@ -38,8 +38,7 @@ def find_runs(root: str) -> list[dict]:
         if "progress.csv" not in files:
             continue
         rel = os.path.relpath(dirpath, root).split(os.sep)
-        with open(os.path.join(dirpath, "progress.csv"), newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
+        rows = read_rows(os.path.join(dirpath, "progress.csv"))
         if not rows or "Metrics/EpRet" not in rows[0] or "Metrics/EpCost" not in rows[0]:
             continue
         if len(rel) >= 3:
@@ -49,8 +48,9 @@ def find_runs(root: str) -> list[dict]:
         cost_limit = None
         cfg_path = os.path.join(dirpath, "config.yaml")
         if os.path.exists(cfg_path):
-            with open(cfg_path, encoding="utf-8") as fh:
-                cfg = yaml.safe_load(fh) or {}
+            from ..config import load_yaml
+
+            cfg = load_yaml(cfg_path)
             cost_limit = cfg.get("cost_limit")
             env = env or cfg.get("env", "")
         runs.append({"dir": dirpath, "algo": algo, "env": env, "rows": rows, "cost_limit": cost_limit})
@@ -307,7 +307,7 @@ def analyse(exp_dir: str, last_k: int | None = None, reference=None, out_dir: st
     if os.path.exists(os.path.join(exp_dir, "experiment.yaml")):
         with open(os.path.join(exp_dir, "experiment.yaml"), encoding="utf-8") as fh:
             spec = (yaml.safe_load(fh) or {}).get("analysis") or {}
-    last_k = last_k or int(spec.get("last_k", 10))
+    last_k = last_k if last_k is not None else int(spec.get("last_k", 10))
     if last_k < 1:
         raise EvosafeError(f"--last-k must be >= 1, got {last_k}")
     reference = reference or spec.get("reference_point")

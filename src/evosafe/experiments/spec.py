@@ -22,7 +22,7 @@ import os
 from dataclasses import dataclass, field
 
 from ..config import FIELDS, load_yaml, make_config
-from ..envs import env_dirname
+from ..envs import env_dirname, make_env
 from ..errors import EvosafeError
 
 KEYS = {"name", "env", "envs", "seeds", "steps", "common", "algorithms", "analysis", "description", "search", "tune"}
@@ -77,28 +77,45 @@ def load_experiment(path: str, steps: int | None = None, seeds: int | None = Non
     if unknown:
         raise EvosafeError(f"{path}: unknown experiment key(s) {', '.join(sorted(unknown))}; valid: {', '.join(sorted(KEYS))}")
     name = data.get("name") or os.path.splitext(os.path.basename(path))[0]
+    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+        raise EvosafeError(f"{path}: name must be a plain folder name, got {name!r}")
     envs = data.get("envs") or ([data["env"]] if "env" in data else None)
-    if not envs or not all(isinstance(e, str) for e in envs):
+    if not isinstance(envs, list) or not envs or not all(isinstance(e, str) and e for e in envs):
         raise EvosafeError(f"{path}: give env: ID or envs: [ID, ...]")
     seeds = data.get("seeds", 1)
-    seeds = list(range(seeds)) if isinstance(seeds, int) else seeds
-    if not seeds or not all(isinstance(s, int) for s in seeds):
-        raise EvosafeError(f"{path}: seeds must be a count or a list of integers")
+    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds > 0:
+        seeds = list(range(seeds))
+    if (not isinstance(seeds, list) or not seeds or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
+            or len(set(seeds)) != len(seeds)):
+        raise EvosafeError(f"{path}: seeds must be a positive count or a list of distinct integers, got {seeds!r}")
     steps = data.get("steps")
-    if not isinstance(steps, int) or steps <= 0:
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps <= 0:
         raise EvosafeError(f"{path}: steps must be a positive integer budget per run")
     algorithms = data.get("algorithms")
     if not isinstance(algorithms, dict) or not algorithms:
         raise EvosafeError(f"{path}: algorithms must map names to overrides")
+    for k, v in algorithms.items():
+        if v is not None and not isinstance(v, dict):
+            raise EvosafeError(f"{path}: algorithms: {k} must map option names to values ({{}} for none), got {v!r}")
+        if not isinstance(k, str) or not k or "/" in k or k.startswith("."):
+            raise EvosafeError(f"{path}: algorithms: {k!r} is not a plain name")
     algorithms = {str(k): dict(v or {}) for k, v in algorithms.items()}
+    for key in ("common", "analysis"):
+        if data.get(key) is not None and not isinstance(data.get(key), dict):
+            raise EvosafeError(f"{path}: {key} must be a mapping, got {data.get(key)!r}")
     common = dict(data.get("common") or {})
     exp = Experiment(name, envs, seeds, steps, common, algorithms, dict(data.get("analysis") or {}), data)
+    built = set()
     for run in exp.runs("."):  # validate every combination now, not halfway through a sweep
         bad = [k for k in run.overrides if k not in FIELDS]
         if bad:
             raise EvosafeError(f"{path}: {run.name}: unknown config key(s) {', '.join(bad)}")
         try:
-            make_config(run.overrides)
+            cfg = make_config(run.overrides)
+            key = (cfg.env, repr(sorted(cfg.env_options.items())))
+            if key not in built:  # the environment and its options, by building it once
+                make_env(cfg.env, num_envs=1, seed=0, **cfg.env_options).close()
+                built.add(key)
         except EvosafeError as e:
             raise EvosafeError(f"{path}: {run.name} on {run.env}: {e}") from None
     return exp

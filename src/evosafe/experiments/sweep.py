@@ -65,6 +65,26 @@ def _last_line(path: str) -> str:
         return "(no log)"
 
 
+def _libc():
+    try:
+        import ctypes
+
+        return ctypes.CDLL("libc.so.6", use_errno=True)
+    except (OSError, AttributeError):  # not Linux
+        return None
+
+
+_LIBC = _libc()  # loaded here, in the parent: the child between fork and exec only calls it
+
+
+def _die_with_parent() -> None:
+    """In a run's process, before it starts: ask Linux to send it SIGTERM when the process that
+    started it (the sweep, or Ray's worker) ends, however that ends; evosafe treats SIGTERM like
+    Ctrl-C. Elsewhere a no-op (the run directory's lock still stops a second writer)."""
+    if _LIBC is not None:
+        _LIBC.prctl(1, 15)  # PR_SET_PDEATHSIG, SIGTERM
+
+
 class LocalBackend:
     """Runs as worker processes on this machine, ``workers`` at a time."""
 
@@ -75,7 +95,8 @@ class LocalBackend:
 
     def _execute(self, cmd, log):
         with open(log, "a", encoding="utf-8") as fh:
-            proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+            proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                    preexec_fn=_die_with_parent)
             with self.lock:
                 self.live.add(proc)
             try:
@@ -101,7 +122,8 @@ class LocalBackend:
 
 def _ray_execute(cmd, log):
     with open(log, "a", encoding="utf-8") as fh:
-        return subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL).returncode
+        return subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                              preexec_fn=_die_with_parent).returncode
 
 
 class RayBackend:

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import copy
 import csv
-import fcntl
 import math
 import os
 import time
@@ -45,6 +44,8 @@ import yaml
 from .. import checkpoint as ckpt
 from ..config import FIELDS, TrainConfig, make_config
 from ..errors import EvosafeError
+from ..logging import read_rows
+from ..trainer import FolderLock
 from .analysis import at_convergence, hypervolume, pareto_front
 from .spec import Experiment, load_experiment
 
@@ -284,11 +285,9 @@ def run_result(run_dir: str, last_k: int) -> dict | None:
     """A finished run's figures for the study: return and cost at convergence, env steps
     (training plus the evolution's evaluation steps), training time. None if unreadable or NaN."""
     path = os.path.join(run_dir, "progress.csv")
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
-    except OSError:
+    if not os.path.exists(path):
         return None
+    rows = read_rows(path)
     if not rows:
         return None
     ret, cost = at_convergence(rows, last_k)
@@ -306,33 +305,6 @@ def trial_values(spec: TuneSpec, folder: str, exp: Experiment):
     return {(r.name, r.seed): run_result(r.run_dir, last_k) for r in exp.runs(folder)}
 
 
-class FolderLock:
-    """One ``evosafe tune`` per output folder: an exclusive ``flock`` that dies with its process."""
-
-    def __init__(self, out_dir: str):
-        self.path = os.path.join(out_dir, "tune.lock")
-        self.fh = None
-
-    def __enter__(self):
-        self.fh = open(self.path, "a+", encoding="utf-8")
-        try:
-            fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self.fh.seek(0)
-            holder = self.fh.read().strip() or "another process"
-            self.fh.close()
-            raise EvosafeError(f"{os.path.dirname(self.path)} is being searched by {holder}; wait for it or stop it") from None
-        self.fh.seek(0)
-        self.fh.truncate()
-        self.fh.write(f"evosafe tune (pid {os.getpid()})")
-        self.fh.flush()
-        return self
-
-    def __exit__(self, *exc):
-        fcntl.flock(self.fh, fcntl.LOCK_UN)
-        self.fh.close()
-
-
 def default_parallel_trials(workers: int, seeds: int) -> int:
     """Trials asked at once so that their runs fill the workers: lcm(workers, seeds) / seeds runs
     per batch, at most ``workers`` trials (2 workers, 3 seeds: 2 trials, 6 runs, none idle)."""
@@ -345,7 +317,7 @@ def run_tune(spec: TuneSpec, out_dir: str, backend, parallel_trials: int, echo=p
 
     optuna = _quiet_optuna()
     os.makedirs(out_dir, exist_ok=True)
-    with FolderLock(out_dir):
+    with FolderLock(out_dir, "tune.lock", "evosafe tune"):
         study = open_study(out_dir, spec)
         ckpt.atomic_write_text(os.path.join(out_dir, "experiment.yaml"),
                                yaml.safe_dump(spec.experiment.source, sort_keys=False))

@@ -1,0 +1,365 @@
+"""Nothing lost, nothing half-written: NaN never saved, run directories owned by one process,
+checkpoints and configs that must belong to their run, damaged files refused in one line, and
+bad input (generated systematically with Hypothesis) refused with exit status 2 before the disk
+is touched."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from evosafe import cli
+from evosafe.config import FIELDS, TrainConfig, make_config
+from evosafe.errors import EvosafeError
+from evosafe.trainer import RunLock, Trainer, TrainingStopped, check_new_run, init_run_dir
+
+TINY = ["--num-envs", "4", "--steps-per-epoch", "256", "--batch-size", "64", "--update-iters", "1",
+        "--tensorboard", "false", "--env-options", "max_steps=64"]
+
+
+def run_cli(*args, timeout=300, **kw):
+    return subprocess.run([sys.executable, "-m", "evosafe.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, **kw)
+
+
+def snapshot(root):
+    """Every file under ``root`` with its size and modification time."""
+    out = {}
+    for d, _, files in os.walk(root):
+        for f in files:
+            st_ = os.stat(os.path.join(d, f))
+            out[os.path.relpath(os.path.join(d, f), root)] = (st_.st_size, st_.st_mtime_ns)
+    return out
+
+
+def one_line_refusal(r):
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    r = run_cli("train", "--steps", "768", "--run-dir", str(root / "ppo"), "--no-progress", "--checkpoint-every", "1",
+                *TINY)
+    assert r.returncode == 0, r.stderr
+    return root / "ppo"
+
+
+def fresh(finished_run, tmp_path, name="run"):
+    dst = tmp_path / name
+    shutil.copytree(finished_run, dst)
+    return dst
+
+
+# -- data loss and silent corruption ---------------------------------------------------------------
+
+def test_weights_made_non_finite_by_an_update_are_never_saved(tmp_path, monkeypatch):
+    cfg = make_config({"steps": 256 * 4, "num_envs": 4, "steps_per_epoch": 256, "batch_size": 64, "update_iters": 1,
+                       "tensorboard": False, "env_options": {"max_steps": 64}, "checkpoint_every": 1,
+                       "run_dir": str(tmp_path / "r")})
+    check_new_run(cfg, overwrite=False)
+    t = Trainer(cfg)
+    init_run_dir(cfg)
+    real = t.algo.update
+
+    def poisoned(data):  # the third update ends with a finite loss but a NaN weight
+        out = real(data)
+        if t.epoch == 2:
+            with torch.no_grad():
+                t.agent.actor[0].weight[0, 0] = float("nan")
+        return out
+
+    monkeypatch.setattr(t.algo, "update", poisoned)
+    with pytest.raises(TrainingStopped) as e:
+        t.train(progress=False)
+    assert "epoch 2" in str(e.value) and "actor.0.weight" in str(e.value) and "latest.pt" in str(e.value)
+    state = torch.load(tmp_path / "r" / "checkpoints" / "latest.pt", weights_only=True)
+    assert state["epoch"] == 2 and torch.isfinite(state["agent"]["actor.0.weight"]).all()  # epoch 1's, kept
+
+
+def test_eval_render_and_export_refuse_a_non_finite_policy(finished_run, tmp_path):
+    run = fresh(finished_run, tmp_path)
+    path = run / "checkpoints" / "latest.pt"
+    state = torch.load(path, weights_only=True)
+    state["agent"]["actor.2.bias"][0] = float("inf")
+    torch.save(state, path)
+    for cmd in (["eval", str(run)], ["render", str(run), "--out", str(tmp_path / "x.gif")], ["export", str(run)]):
+        r = run_cli(*cmd)
+        one_line_refusal(r)
+        assert "NaN or infinite numbers (actor.2.bias)" in r.stderr
+    assert not (run / "policy.onnx").exists() and not (tmp_path / "x.gif").exists()
+
+
+def test_overwrite_with_a_bad_environment_option_keeps_the_old_run(finished_run, tmp_path):
+    run = fresh(finished_run, tmp_path)
+    before = snapshot(run)
+    for bad in ("goal_reward=abc", "max_steps=1.5", "lidar_noise=.nan", "n_cylinders=-1"):
+        r = run_cli("train", "--run-dir", str(run), "--overwrite", "--steps", "768", *TINY[:-2], "--env-options", bad)
+        one_line_refusal(r)
+        assert "TurtleBot3Nav-v0: option" in r.stderr
+    assert snapshot(run) == before
+
+
+def test_a_run_directory_has_one_owner(finished_run, tmp_path):
+    run = fresh(finished_run, tmp_path)
+    before = snapshot(run)
+    with RunLock(str(run)):
+        for args in (["train", "--run-dir", str(run), "--overwrite", "--steps", "768", *TINY],
+                     ["train", "--resume", str(run), "--steps", "1536"]):
+            r = run_cli(*args)
+            one_line_refusal(r)
+            assert f"is in use by evosafe (pid {os.getpid()})" in r.stderr
+    assert {k: v for k, v in snapshot(run).items() if k != ".lock"} == {k: v for k, v in before.items() if k != ".lock"}
+    r = run_cli("train", "--resume", str(run), "--steps", "1024")  # released: the lock died with its holder
+    assert r.returncode == 0, r.stderr
+
+
+def test_a_sweeps_runs_end_with_the_sweep(tmp_path):
+    spec = {"name": "k", "env": "TurtleBot3Nav-v0", "seeds": 1, "steps": 8192 * 40,
+            "common": {"tensorboard": False, "checkpoint_every": 1}, "algorithms": {"ppo": {}}}
+    (tmp_path / "k.yaml").write_text(yaml.safe_dump(spec))
+    sweep = subprocess.Popen([sys.executable, "-m", "evosafe.cli", "sweep", str(tmp_path / "k.yaml"), "--out",
+                              str(tmp_path / "out"), "--workers", "1"], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    progress = tmp_path / "out" / "ppo" / "TurtleBot3Nav-v0" / "seed-0" / "progress.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (progress.exists() and len(progress.read_text().splitlines()) >= 2):
+        time.sleep(0.05)
+    child = subprocess.run(["pgrep", "-f", f"{tmp_path}/out/configs"], capture_output=True, text=True).stdout.split()
+    assert len(child) == 1
+    sweep.kill()  # SIGKILL the sweep alone: its run gets SIGTERM from the kernel and stops
+    sweep.wait()
+    deadline = time.time() + 30
+    while time.time() < deadline and os.path.exists(f"/proc/{child[0]}"):
+        time.sleep(0.05)
+    assert not os.path.exists(f"/proc/{child[0]}")
+    assert "evosafe: interrupted" in (tmp_path / "out" / "logs" / "ppo" / "TurtleBot3Nav-v0" / "seed-0.log").read_text()
+
+
+def test_sigterm_is_handled_like_ctrl_c_and_the_run_resumes(tmp_path):
+    run = tmp_path / "r"
+    proc = subprocess.Popen([sys.executable, "-m", "evosafe.cli", "train", "--steps", str(256 * 400), "--run-dir",
+                             str(run), "--no-progress", "--checkpoint-every", "1", *TINY],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    progress = run / "progress.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (progress.exists() and len(progress.read_text().splitlines()) >= 4):
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and err.strip() == f"evosafe: interrupted (continue with: evosafe train --resume {run})"
+    (run / "checkpoints" / "latest.pt.tmp-99999").write_bytes(b"half a checkpoint")  # a kill mid-write
+    r = run_cli("train", "--resume", str(run), "--steps", str(256 * 8))
+    assert r.returncode == 0, r.stderr
+    assert not (run / "checkpoints" / "latest.pt.tmp-99999").exists()
+
+
+def test_a_damaged_progress_csv_is_one_line_naming_the_file_and_line(finished_run, tmp_path):
+    run = fresh(finished_run, tmp_path / "exp" / "ppo" / "TurtleBot3Nav-v0", "seed-0")
+    lines = (run / "progress.csv").read_text().splitlines()
+    (run / "progress.csv").write_text("\n".join(lines[:2] + lines[:1] + lines[2:]) + "\n")  # two writers
+    r = run_cli("plot", str(tmp_path / "exp"))
+    one_line_refusal(r)
+    assert f"{run / 'progress.csv'}, line 3: a second header" in r.stderr
+    (run / "progress.csv").write_text("\n".join(lines[:2] + [lines[2][: len(lines[2]) // 2]]) + "\n")  # torn row
+    r = run_cli("plot", str(tmp_path / "exp"))
+    one_line_refusal(r)
+    assert "line 3:" in r.stderr and "fields where the header has" in r.stderr
+
+
+def test_a_checkpoint_or_config_that_does_not_belong_is_refused(finished_run, tmp_path):
+    cpo = tmp_path / "cpo"
+    r = run_cli("train", "--algo", "cpo", "--steps", "512", "--run-dir", str(cpo), "--no-progress", *TINY)
+    assert r.returncode == 0, r.stderr
+    run = fresh(finished_run, tmp_path)
+    shutil.copy(cpo / "checkpoints" / "latest.pt", run / "checkpoints" / "latest.pt")
+    r = run_cli("train", "--resume", str(run), "--steps", "2048")
+    one_line_refusal(r)
+    assert "does not belong to this run: algo is 'cpo' in the checkpoint but 'ppo' in config.yaml" in r.stderr
+    run2 = fresh(finished_run, tmp_path, "run2")
+    (run2 / "config.yaml").write_text("")
+    before = snapshot(run2)
+    r = run_cli("train", "--resume", str(run2), "--steps", "2048")
+    one_line_refusal(r)
+    assert "config.yaml is damaged" in r.stderr and snapshot(run2) == before
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"", "cannot read checkpoint"),
+    (None, "is not an evosafe checkpoint"),  # a list
+    ({"format": "evosafe-checkpoint-1"}, "incomplete evosafe checkpoint (missing config"),
+    (b"\x80\x04not a pickle at all", "not a plain-data evosafe checkpoint"),
+])
+def test_malformed_checkpoints_are_one_line(finished_run, tmp_path, content, message):
+    run = fresh(finished_run, tmp_path)
+    path = run / "checkpoints" / "latest.pt"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        torch.save([1, 2, 3] if content is None else content, path)
+    for args in (["eval", str(run)], ["train", "--resume", str(run), "--steps", "4096"]):
+        r = run_cli(*args)
+        one_line_refusal(r)
+        assert message in r.stderr
+
+
+@pytest.mark.parametrize("doc, message", [
+    ({"algorithms": {"ppo": 5}}, "algorithms: ppo must map option names to values"),
+    ({"common": 5}, "common must be a mapping"),
+    ({"seeds": True}, "seeds must be a positive count or a list of distinct integers"),
+    ({"seeds": [1, 1]}, "seeds must be a positive count"),
+    ({"env": "NoSuchEnv-v3"}, "unknown environment id 'NoSuchEnv-v3'"),
+    ({"common": {"env_options": {"goal_reward": "abc"}}}, "option goal_reward must be a number"),
+    ({"algorithms": {"ppo": {"gama": 0.9}}}, "unknown config key(s) gama"),
+])
+def test_bad_experiment_files_write_nothing(tmp_path, doc, message):
+    base = {"name": "e", "env": "TurtleBot3Nav-v0", "seeds": 2, "steps": 512, "algorithms": {"ppo": {}}}
+    (tmp_path / "e.yaml").write_text(yaml.safe_dump({**base, **doc}))
+    r = run_cli("sweep", str(tmp_path / "e.yaml"), "--out", str(tmp_path / "out"))
+    one_line_refusal(r)
+    assert message in r.stderr and not (tmp_path / "out").exists()
+
+
+def test_binary_files_and_unwritable_outputs_are_one_line(finished_run, tmp_path):
+    (tmp_path / "bin.yaml").write_bytes(bytes(range(256)) * 4)
+    for cmd in (["sweep", str(tmp_path / "bin.yaml")], ["train", "--config", str(tmp_path / "bin.yaml")]):
+        one_line_refusal(run_cli(*cmd))
+    run = fresh(finished_run, tmp_path)
+    (tmp_path / "file").write_text("x")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    for out in (tmp_path / "file" / "under.gif", tmp_path / "dir.gif", ro / "x.gif"):
+        if out.name == "dir.gif":
+            out.mkdir()
+        r = run_cli("render", str(run), "--out", str(out), "--steps", "5")
+        if os.geteuid() == 0 and out.parent == ro:
+            continue  # root writes through a read-only mode
+        one_line_refusal(r)
+    r = run_cli("export", str(run), "--out", str(tmp_path / "file" / "p.onnx"))
+    one_line_refusal(r)
+    assert not [p for p in os.listdir(run) if ".tmp-" in p]
+
+
+# -- bad input, generated ----------------------------------------------------------------------
+
+NUMERIC = {k for k, f in FIELDS.items() if type(getattr(TrainConfig(), k)) in (int, float)}
+POSITIVE = ["steps", "num_envs", "steps_per_epoch", "update_iters", "batch_size", "actor_lr", "critic_lr",
+            "population", "eval_episodes", "evo_every", "sens_batch", "cost_buffer_size", "lambda_max", "init_std"]
+FUZZ_EXAMPLES = 150
+
+
+class ReachedTraining(Exception):
+    pass
+
+
+@pytest.fixture
+def no_training(monkeypatch):
+    """If a generated input were valid, training must not start: the test would say so."""
+    def refuse(*a, **k):
+        raise ReachedTraining
+    monkeypatch.setattr("evosafe.trainer.Trainer.train", refuse)
+    monkeypatch.setattr("evosafe.experiments.sweep.LocalBackend.run", refuse)
+
+
+def call(argv, capsys):
+    code = cli.main(argv)
+    err = capsys.readouterr().err
+    return code, err
+
+
+bad_flag = st.one_of(
+    st.tuples(st.sampled_from(sorted(NUMERIC)), st.sampled_from(["nan", "inf", "-inf", "abc", "1e999", "", "0x", "--"])),
+    st.tuples(st.sampled_from(POSITIVE), st.sampled_from(["0", "-1", "-0.5", "-1e9"])),
+    st.tuples(st.sampled_from(["gamma", "lam", "lam_c", "cost_gamma"]), st.sampled_from(["1.5", "-0.1", "2"])),
+    st.tuples(st.sampled_from([k for k, f in FIELDS.items() if isinstance(getattr(TrainConfig(), k), bool)]),
+              st.text(min_size=1, max_size=6).filter(lambda t: t.lower() not in ("true", "false", "1", "0", "yes", "no")
+                                                      and not t.startswith("-"))),
+    st.tuples(st.sampled_from(["algo", "activation", "evolve", "lagrangian_method"]), st.text(min_size=1, max_size=8)
+              .filter(lambda t: t not in ("ppo", "sm-ppo", "ppo-lag", "cpo", "ipo", "tanh", "relu", "none", "safety",
+                                          "safe-abs", "gaussian", "gradient", "pid") and not t.startswith("-"))),
+)
+
+
+@settings(max_examples=FUZZ_EXAMPLES, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(flags=st.lists(bad_flag, min_size=1, max_size=3))
+def test_generated_bad_training_options(tmp_path, capsys, no_training, flags):
+    run_dir = Path(tempfile.mkdtemp(dir=tmp_path)) / "never"  # one folder per example
+    argv = ["train", "--run-dir", str(run_dir), "--no-progress"]
+    for name, value in flags:
+        argv += ["--" + name.replace("_", "-"), value]
+    try:
+        code, err = call(argv, capsys)
+    except SystemExit as e:  # argparse: a value of the wrong type for its flag
+        code, err = e.code, capsys.readouterr().err
+    except ReachedTraining:
+        assume(False)  # the draw happened to be valid
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, (argv, err)
+    assert not run_dir.exists()
+
+
+yaml_value = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(-5, 5), st.floats(allow_nan=True),
+                                    st.text(max_size=5)),
+                          lambda kids: st.one_of(st.lists(kids, max_size=3), st.dictionaries(st.text(max_size=5), kids,
+                                                                                             max_size=3)),
+                          max_leaves=6)
+
+
+@settings(max_examples=FUZZ_EXAMPLES, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(key=st.sampled_from(["name", "env", "envs", "seeds", "steps", "common", "algorithms", "analysis", "bogus"]),
+       value=yaml_value)
+def test_generated_bad_experiment_files(tmp_path, capsys, no_training, key, value):
+    doc = {"name": "e", "env": "TurtleBot3Nav-v0", "seeds": 2, "steps": 512,
+           "common": {"tensorboard": False}, "algorithms": {"ppo": {}}, key: value}
+    here = Path(tempfile.mkdtemp(dir=tmp_path))  # one folder per example
+    path = here / "e.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    out = here / "out"
+    try:
+        code, err = call(["sweep", str(path), "--out", str(out)], capsys)
+    except ReachedTraining:
+        assume(False)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, (doc, err)
+    assert not out.exists()
+
+
+checkpoint_content = st.one_of(
+    st.binary(max_size=64),
+    yaml_value.map(lambda v: ("torch", v)),
+    st.dictionaries(st.sampled_from(["format", "config", "agent", "epoch", "algo"]), yaml_value, max_size=4)
+    .map(lambda d: ("torch", {**d, "format": "evosafe-checkpoint-1"})),
+)
+
+
+@settings(max_examples=FUZZ_EXAMPLES, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(content=checkpoint_content)
+def test_generated_bad_checkpoints(finished_run, tmp_path, capsys, no_training, content):
+    here = Path(tempfile.mkdtemp(dir=tmp_path))  # one folder per example
+    run = here / "run"
+    shutil.copytree(finished_run, run)
+    path = run / "checkpoints" / "latest.pt"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        torch.save(content[1], path)
+    before = snapshot(run)
+    for argv in (["eval", str(run), "--episodes", "1"], ["train", "--resume", str(run), "--steps", "4096"],
+                 ["export", str(run), "--out", str(here / "p.onnx")]):
+        try:
+            code, err = call(argv, capsys)
+        except ReachedTraining:
+            pytest.fail(f"a damaged checkpoint reached training: {content!r}")
+        assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, (argv, content, err)
+    assert snapshot(run) == before and not (here / "p.onnx").exists()
