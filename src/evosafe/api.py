@@ -24,6 +24,8 @@ import numpy as np
 
 from .errors import EvosafeError
 
+MAX_EPISODES = 10_000  # evaluation episodes run side by side in one batched environment
+
 
 @dataclass
 class TrainResult:
@@ -206,8 +208,9 @@ def evaluate(run_dir: str, episodes: int = 10, env: str | None = None, env_optio
     ``env_options`` evaluate it on another task or variant (default: the run's own)."""
     from .episodes import load_agent, run_episodes
 
-    if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 1:
-        raise EvosafeError(f"--episodes must be an integer >= 1, got {episodes!r}")
+    if not isinstance(episodes, int) or isinstance(episodes, bool) or not 1 <= episodes <= MAX_EPISODES:
+        raise EvosafeError(f"--episodes must be an integer from 1 to {MAX_EPISODES} (they run side by side in one "
+                           f"batched environment), got {episodes!r}")
     agent, cfg = load_agent(run_dir)
     env = env or cfg.env
     ret, cost, length = run_episodes(agent, env, cfg.env_options if env_options is None else env_options,

@@ -149,7 +149,8 @@ def _finite(positive: bool = False):
     return parse
 
 
-MAX_EPISODES = 10_000  # evaluation episodes run side by side in one batched environment
+from .api import MAX_EPISODES  # noqa: E402  (evaluation episodes run side by side)
+
 MAX_STEPS = 1_000_000  # frames of a preview or render
 
 
