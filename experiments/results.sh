@@ -51,3 +51,10 @@ $EVO tune experiments/tune_sm_ppo_turtlebot3.yaml --workers 2 --out "$RUNS/tune_
 mkdir -p "$OUT/tune_sm_ppo_turtlebot3"
 cp "$RUNS/tune_sm_ppo_turtlebot3"/{experiment.yaml,study.journal,trials.csv,reference.csv} "$OUT/tune_sm_ppo_turtlebot3/"
 $EVO plot "$OUT/tune_sm_ppo_turtlebot3"
+
+# issue #16: the demo's figure and table (the README quotes them), from the same experiment file as `make demo`
+$EVO sweep experiments/demo_turtlebot3.yaml --out "$RUNS/demo" --plot
+mkdir -p "$OUT/demo_turtlebot3"
+cp "$RUNS/demo"/{results.md,results.csv,pareto-TurtleBot3Nav-v0.png,curves-TurtleBot3Nav-v0.png} "$OUT/demo_turtlebot3/"
+cp "$RUNS/demo/pareto-TurtleBot3Nav-v0.png" docs/img/demo-pareto.png
+cp "$RUNS/demo/curves-TurtleBot3Nav-v0.png" docs/img/demo-curves.png

@@ -388,9 +388,16 @@ def _terminate(signum, frame):
     raise KeyboardInterrupt  # SIGTERM (a scheduler, `kill`, a sweep ending) is handled like Ctrl-C
 
 
+def _note(message, category, filename, lineno, file=None, line=None):
+    """Warnings (e.g. a resumed run starting fresh episodes) as one line, not a source excerpt."""
+    print(f"evosafe: note: {message}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
     import signal
+    import warnings
 
+    warnings.showwarning = _note
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _terminate)

@@ -17,6 +17,7 @@ import warnings
 
 import numpy as np
 import torch
+import yaml
 
 from . import checkpoint as ckpt
 from .agent import Agent
@@ -217,7 +218,8 @@ class Trainer:
 
         stored = s["config"]
         mine = self.cfg.to_dict()
-        diff = [k for k in FIELDS if k not in ("steps", "run_dir") and k in stored and stored[k] != mine[k]]
+        same = lambda a, b: a == b or yaml.safe_dump(a) == yaml.safe_dump(b)  # noqa: E731 - tuples read back as lists
+        diff = [k for k in FIELDS if k not in ("steps", "run_dir") and k in stored and not same(stored[k], mine[k])]
         if diff:
             k = diff[0]
             more = f" and {len(diff) - 1} more option(s)" if len(diff) > 1 else ""
