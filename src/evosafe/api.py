@@ -123,10 +123,14 @@ def train(algo: str | None = None, env: str | None = None, steps: int | None = N
         trainer.close()
         raise
     try:
-        if resume is None:
-            init_run_dir(cfg)
-        elif steps is not None:
-            ckpt.atomic_write_text(os.path.join(resume, "config.yaml"), dump_yaml(cfg))
+        try:
+            if resume is None:
+                init_run_dir(cfg)
+            elif steps is not None:
+                ckpt.atomic_write_text(os.path.join(resume, "config.yaml"), dump_yaml(cfg))
+        except BaseException:
+            trainer.close()
+            raise
         evo = f", evolve={cfg.evolve} every {cfg.evo_every} epochs" if cfg.evolve != "none" else ""
         say(f"training {cfg.algo} on {cfg.env}, seed {cfg.seed}: {cfg.steps} steps, epochs of {cfg.steps_per_epoch}"
             f"{evo} -> {cfg.run_dir}")
