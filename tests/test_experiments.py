@@ -89,13 +89,16 @@ def test_killed_sweep_resumes_without_recomputing_finished_runs(tmp_path):
 
 
 def test_a_failing_run_is_reported_and_does_not_stop_the_others(tmp_path):
-    exp = write_exp(tmp_path / "e.yaml", {"ppo": {}, "broken": {"algo": "ppo", "env_options": {"max_steps": 64, "nope": 1}}},
-                    seeds=1)
+    # a bad option is refused before the sweep starts; this run fails only when it starts: a
+    # regular file sits where its run directory goes
+    exp = write_exp(tmp_path / "e.yaml", {"ppo": {}, "broken": {"algo": "ppo"}}, seeds=1)
     out = tmp_path / "out"
+    (out / "broken" / "TurtleBot3Nav-v0").mkdir(parents=True)
+    (out / "broken" / "TurtleBot3Nav-v0" / "seed-0").write_text("in the way")
     r = cli("sweep", exp, "--out", str(out), "--workers", "2")
     assert r.returncode == 1
     assert "1 done, 0 resumed, 0 skipped (finished before), 1 failed" in r.stdout
-    assert "broken/TurtleBot3Nav-v0/seed-0" in r.stdout and "unknown option 'nope'" in r.stdout
+    assert "broken/TurtleBot3Nav-v0/seed-0" in r.stdout and "exists and is not a directory" in r.stdout
     assert (out / "ppo" / "TurtleBot3Nav-v0" / "seed-0" / "checkpoints" / "latest.pt").exists()
 
 

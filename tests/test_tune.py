@@ -90,7 +90,7 @@ def test_tune_options_are_checked(tmp_path):
             load_tune(write(tmp_path / "e.yaml", tune=tune))
         assert message in str(e.value)
     r = cli("tune", write(tmp_path / "e.yaml"), "--trials", "0", "--out", str(tmp_path / "o"))
-    assert r.returncode == 2 and "--trials must be an integer >= 1" in r.stderr
+    assert r.returncode == 2 and "--trials: 0 is not an integer >= 1" in r.stderr
 
 
 def test_parallel_trials_fill_the_workers():

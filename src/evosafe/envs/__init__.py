@@ -37,6 +37,9 @@ def make_env(env_id: str, num_envs: int = 1, seed=None, **options) -> VecEnv:
 
     if is_gym_id(env_id):
         return GymVecEnv(env_id, num_envs=num_envs, seed=seed, **options)
+    if env_id.startswith("Safety"):
+        raise EvosafeError(f"unknown Safety-Gymnasium id {env_id!r}; e.g. SafetyPointGoal1-v0, SafetyDoggoGoal1-v0 "
+                           "(evosafe envs --all lists them)")
     raise EvosafeError(
         f"unknown environment id {env_id!r}; known: {', '.join(EVOSAFE_ENVS)}, the Safety-Gymnasium ids "
         "(Safety<Robot><Task><Level>-v0, e.g. SafetyPointGoal1-v0), any id registered with Gymnasium, "
