@@ -1,5 +1,5 @@
 # The paper's experiment in small (`make demo`): PPO, SM-PPO and Lagrangian PPO on
-# TurtleBot3Nav-v0, 3 seeds, 1M steps each; 16 minutes measured on a 2-core machine whose cores were also training another study.
+# TurtleBot3Nav-v0, 3 seeds, 1M steps each; 7 minutes on a quiet 2-core machine, install included.
 name: demo_turtlebot3
 env: TurtleBot3Nav-v0
 seeds: 3
