@@ -226,19 +226,20 @@ def sweep(experiment: str, out: str | None = None, *, workers: int | None = None
           address: str | None = None, cpus_per_run: float = 1.0, steps: int | None = None,
           seeds: int | None = None, echo=print) -> dict:
     """Every run of an experiment file (``evosafe sweep``); returns the summary
-    ``{"done", "resumed", "skipped", "failed"}``."""
+    ``{"done", "resumed", "skipped", "failed", "out"}``."""
     from .experiments.spec import load_experiment
     from .experiments.sweep import run_sweep
 
     exp = load_experiment(experiment, steps=steps, seeds=seeds)
-    return run_sweep(exp, out or os.path.join("runs", exp.name), make_backend(backend, workers, address, cpus_per_run),
-                     echo)
+    out = out or os.path.join("runs", exp.name)
+    return {**run_sweep(exp, out, make_backend(backend, workers, address, cpus_per_run), echo), "out": out}
 
 
 def tune(experiment: str, out: str | None = None, *, trials: int | None = None, parallel_trials: int | None = None,
          workers: int | None = None, backend: str = "local", address: str | None = None, cpus_per_run: float = 1.0,
          echo=print) -> dict:
-    """The search of an experiment file's ``search:`` section (``evosafe tune``)."""
+    """The search of an experiment file's ``search:`` section (``evosafe tune``); returns
+    ``{"complete", "failed", "out"}``."""
     from .experiments.tune import default_parallel_trials, load_tune, run_tune
 
     spec = load_tune(experiment, trials=trials)
@@ -247,7 +248,8 @@ def tune(experiment: str, out: str | None = None, *, trials: int | None = None, 
     workers = workers or os.cpu_count() or 1
     runner = make_backend(backend, workers, address, cpus_per_run)
     k = parallel_trials or default_parallel_trials(workers, len(spec.experiment.seeds))
-    return run_tune(spec, out or os.path.join("runs", spec.experiment.name), runner, k, echo)
+    out = out or os.path.join("runs", spec.experiment.name)
+    return {**run_tune(spec, out, runner, k, echo), "out": out}
 
 
 def plot(exp_dir: str, *, last_k: int | None = None, reference=None, out: str | None = None, algos=None,

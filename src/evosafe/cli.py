@@ -304,11 +304,8 @@ def cmd_sweep(args) -> int:
     summary = sweep(args.experiment, args.out or None, workers=args.workers, backend=args.backend, address=args.address,
                     cpus_per_run=args.cpus_per_run, steps=args.steps, seeds=args.seeds)
     if args.plot and not summary["failed"]:
-        from .experiments.spec import load_experiment
-
-        out = args.out or os.path.join("runs", load_experiment(args.experiment).name)
-        _, paths = plot(out)
-        print(f"figures and table in {out}: " + ", ".join(os.path.basename(p) for p in paths))
+        _, paths = plot(summary["out"])
+        print(f"figures and table in {summary['out']}: " + ", ".join(os.path.basename(p) for p in paths))
     return 1 if summary["failed"] else 0
 
 
@@ -316,16 +313,15 @@ def cmd_tune(args) -> int:
     from .api import plot, tune
     from .experiments.tune import export_best, load_tune
 
-    spec = load_tune(args.experiment, trials=args.trials)
-    out = args.out or os.path.join("runs", spec.experiment.name)
     if args.export_best is not None:
-        export_best(spec, out, args.export_best)
+        spec = load_tune(args.experiment, trials=args.trials)
+        export_best(spec, args.out or os.path.join("runs", spec.experiment.name), args.export_best)
         return 0
-    summary = tune(args.experiment, out, trials=args.trials, parallel_trials=args.parallel_trials, workers=args.workers,
-                   backend=args.backend, address=args.address, cpus_per_run=args.cpus_per_run)
+    summary = tune(args.experiment, args.out or None, trials=args.trials, parallel_trials=args.parallel_trials,
+                   workers=args.workers, backend=args.backend, address=args.address, cpus_per_run=args.cpus_per_run)
     if args.plot and summary["complete"]:
-        _, paths = plot(out)
-        print(f"figure and table in {out}: " + ", ".join(os.path.basename(p) for p in paths))
+        _, paths = plot(summary["out"])
+        print(f"figure and table in {summary['out']}: " + ", ".join(os.path.basename(p) for p in paths))
     return 0
 
 
