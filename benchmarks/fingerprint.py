@@ -48,12 +48,15 @@ CASES = {
     "sm-ppo-resumed": {"algo": "sm-ppo", **EVO, "resume": True},
 }
 TIMING = ("Time/", "wall_time", "Evo/Time")
+SKIP = {"added"}  # the cost buffer's count of states ever added: a log figure, dropped in issue #15
 
 
 def digest_tensors(obj, h) -> None:
     """Feed every tensor / array / number of a nested state into ``h`` in a fixed order."""
     if isinstance(obj, dict):
         for k in sorted(obj, key=str):
+            if k in SKIP:
+                continue
             h.update(str(k).encode())
             digest_tensors(obj[k], h)
     elif isinstance(obj, (list, tuple)):

@@ -29,7 +29,7 @@ import numpy as np
 
 from evosafe import checkpoint as ckpt
 from evosafe.errors import EvosafeError
-from evosafe.episodes import costliest_share, sampled_costs
+from evosafe.experiments.diagnostics import costliest_share, sampled_costs
 from evosafe.experiments.analysis import at_convergence
 from evosafe.experiments.spec import Experiment
 from evosafe.experiments.sweep import LocalBackend, run_sweep

@@ -18,7 +18,7 @@ import sys
 
 import numpy as np
 
-from evosafe.episodes import costliest_share, sampled_costs
+from evosafe.experiments.diagnostics import costliest_share, sampled_costs
 
 
 def main(argv=None) -> int:

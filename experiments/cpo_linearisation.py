@@ -3,7 +3,7 @@
 CPO (``evosafe.algos.cpo``) steps on a local model of the reward and cost surrogates built from
 one epoch's batch. This script restores a run from its checkpoint (any algorithm; a non-CPO run
 gets a CPO update around its agent, with c from its latest episodes), collects ``--batches``
-independent epochs with the current policy, and prints one table (``cpo.held_out_check``):
+independent epochs with the current policy, and prints one table (``experiments.diagnostics.held_out_check``):
 the model's quantities within a batch against across batches, and the change of both
 surrogates under the CPO step of batch 0, on batch 0 (what the line search sees) and held out.
 Nothing is written to the run.
@@ -20,7 +20,8 @@ import numpy as np
 import torch
 
 from evosafe import checkpoint as ckpt
-from evosafe.algos.cpo import CPO, held_out_check
+from evosafe.algos.cpo import CPO
+from evosafe.experiments.diagnostics import held_out_check
 from evosafe.errors import EvosafeError
 from evosafe.rollout import collect
 from evosafe.trainer import Trainer, checkpoint_path, load_run_config

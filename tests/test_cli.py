@@ -6,7 +6,8 @@ import sys
 import imageio.v2 as imageio
 import numpy as np
 
-from evosafe.cli import goal_seeking_action, main
+from evosafe.cli import main
+from evosafe.envs.turtlebot3 import goal_seeking_action
 from evosafe import make_env
 
 

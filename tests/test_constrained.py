@@ -11,7 +11,8 @@ import pytest
 import torch
 
 from evosafe.agent import Agent
-from evosafe.algos.cpo import CPO, conjugate_gradient, cpo_step, held_out_check
+from evosafe.algos.cpo import CPO, conjugate_gradient, cpo_step
+from evosafe.experiments.diagnostics import held_out_check
 from evosafe.algos.ipo import ipo_penalty
 from evosafe.algos.lagrangian import GradientLagrange, PIDLagrange
 from evosafe.config import make_config
@@ -100,7 +101,8 @@ def test_gradient_multiplier_rises_above_the_limit_and_falls_to_zero_below():
     cfg = make_config({"algo": "ppo-lag", "cost_limit": 25.0})
     lag = GradientLagrange(cfg)
     values = [lag.update(60.0) for _ in range(30)]
-    assert all(b > a for a, b in zip(values, values[1:])) and values[0] > 0.001
+    # a constant gradient -(J_C - d) = -35: each bias-corrected Adam step is exactly lambda_lr
+    assert values == pytest.approx([0.001 + 0.035 * k for k in range(1, 31)], rel=1e-5)
     down = [lag.update(5.0) for _ in range(200)]
     peak = int(np.argmax(down))  # Adam's momentum carries it up a few more steps, then it falls
     assert peak < 10 and all(b <= a for a, b in zip(down[peak:], down[peak + 1:])) and down[-1] == 0.0
@@ -111,7 +113,11 @@ def test_pid_multiplier_rises_and_falls_to_zero():
     cfg = make_config({"algo": "ppo-lag", "lagrangian_method": "pid", "cost_limit": 25.0})
     pid = PIDLagrange(cfg)
     up = [pid.update(60.0) for _ in range(20)]
-    assert up[-1] > up[0] > 0 and all(b >= a for a, b in zip(up, up[1:]))
+    # by hand, J_C - d = 35: I = 0.001 + 0.01 * 35 = 0.351, EMA(J_C - d) = 0.05 * 35 = 1.75,
+    # EMA(J_C) = 0.05 * 60 = 3 (derivative 3 - 0): 0.1 * 1.75 + 0.351 + 0.01 * 3 = 0.556; then
+    # I = 0.701, EMAs 3.4125 and 5.85 (derivative 5.85 - 0): 0.34125 + 0.701 + 0.0585 = 1.10075
+    assert up[:2] == pytest.approx([0.556, 1.10075], rel=1e-12)
+    assert all(b >= a for a, b in zip(up, up[1:]))
     down = [pid.update(0.0) for _ in range(400)]
     assert down[-1] == 0.0
 
@@ -149,13 +155,22 @@ def test_short_runs_write_their_internals(tmp_path, algo, column):
 def test_cpo_line_search_respects_the_trust_region(tmp_path):
     rows = short_run(tmp_path, "cpo", "TurtleBot3Nav-v0", cost_limit=1.0)
     for r in rows:
+        case, c, j = int(r["Misc/CPOCase"]), float(r["Misc/ConstraintC"]), int(r["Misc/AcceptedStep"])
         assert float(r["Train/KL"]) <= 0.01 + 1e-9
-        assert int(r["Misc/CPOCase"]) in (0, 1, 2, 3, 4)
+        assert case in ((0, 1) if c > 0 else (2, 3, 4))  # infeasible cases only where c > 0
+        assert float(r["Misc/StepFrac"]) == pytest.approx(0.8 ** j if j >= 0 else 0.0, rel=1e-5)
 
 
 def test_pid_option_runs(tmp_path):
     rows = short_run(tmp_path, "ppo-lag", "TurtleBot3Nav-v0", lagrangian_method="pid", cost_limit=1.0)
-    assert float(rows[-1]["Metrics/LagrangeMultiplier"]) > 0.001
+    # every 64-step rollout ends exactly the 4 episodes it began, so the J_C the multiplier sees in
+    # epoch k is that epoch's mean episode cost: (k + 1) EpCost_k - k EpCost_(k-1) of the running mean
+    ep = [float(r["Metrics/EpCost"]) for r in rows]
+    seen = [ep[0]] + [(k + 1) * ep[k] - k * ep[k - 1] for k in range(1, len(ep))]
+    pid = PIDLagrange(make_config({"algo": "ppo-lag", "lagrangian_method": "pid", "cost_limit": 1.0}))
+    want = [pid.update(c) for c in seen]
+    assert want[-1] > 0
+    assert [float(r["Metrics/LagrangeMultiplier"]) for r in rows] == pytest.approx(want, rel=1e-5)
 
 
 def noise_batch(agent, n, gen):

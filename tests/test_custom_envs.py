@@ -174,12 +174,12 @@ def test_the_api_runs_what_the_cli_runs(tmp_path):
     assert not (tmp_path / "bad").exists()
 
     # load_policy is evosafe eval's policy (clipped to the action bounds, as the env applies it)
-    from evosafe.episodes import agent_policy, load_agent
+    from evosafe.episodes import load_agent
 
     policy = evosafe.load_policy(res.run_dir)
     agent, _ = load_agent(res.run_dir)
     obs = np.random.default_rng(0).normal(0, 1, (7, 3)).astype(np.float32)
-    assert np.array_equal(policy(obs), np.clip(agent_policy(agent)(obs), -1, 1))
+    assert np.array_equal(policy(obs), np.clip(agent.policy()(obs), -1, 1))
     assert np.allclose(policy(obs[2]), policy(obs)[2], rtol=1e-6, atol=1e-7)  # one row: another matmul kernel
     with pytest.raises(EvosafeError, match=r"observations must have shape \(3,\)"):
         policy(np.zeros(4))

@@ -13,7 +13,8 @@ from evosafe import make_env
 from evosafe.agent import mlp
 from evosafe.config import make_config
 from evosafe.errors import EvosafeError
-from evosafe.evolution import CostBuffer, mutate, select, sensitivity, transfer
+from evosafe.evolution import (CostBuffer, draw_noise, floored, gaussian_mutation, safety_mutation, select,
+                               sensitivity, transfer)
 from evosafe.evolution.population import PopulationEvaluator
 from evosafe.evolution.sensitivity import (is_plain_mlp, sensitivity_functional, sensitivity_mlp,
                                            sensitivity_reference)
@@ -61,27 +62,39 @@ def test_sensitivity_by_hand_and_the_clamp():
     lam = sensitivity(net, xs)
     for k, v in want.items():
         assert lam[k].item() == pytest.approx(float(v), rel=1e-6), k
-    clamped = sensitivity(net, xs, lambda_max=0.9)
+    clamped = floored(lam, 0.9)  # only 2.weight, (tanh(0.5) + tanh(1)) / 2 = 0.612, lies below the floor
     for k in want:
         assert clamped[k].item() == pytest.approx(max(float(want[k]), 0.9), rel=1e-6)
+    assert clamped["2.weight"].item() == pytest.approx(0.9) and lam["2.weight"].item() == pytest.approx(0.6119, abs=1e-4)
+    assert all(torch.equal(clamped[k], lam[k]) for k in ("0.weight", "0.bias", "2.bias"))
 
 
 def test_mutation_scales_noise_by_inverse_sensitivity():
     torch.manual_seed(0)
     net = mlp([5, 8, 2], "tanh", 1.0).double()  # float64: (theta + delta) - theta stays exact enough
     theta = {n: p.detach().clone() for n, p in net.named_parameters()}
-    lam = sensitivity(net, torch.randn(32, 5, dtype=torch.float64), lambda_max=0.05)
-    scale = {n: 1 / v for n, v in lam.items()}
-    pop, g = mutate(theta, 400, 0.02, scale, torch.Generator().manual_seed(1))
+    lam = floored(sensitivity(net, torch.randn(32, 5, dtype=torch.float64)), 0.05)
+    g = draw_noise(theta, 400, 0.02, torch.Generator().manual_seed(1))
+    pop = safety_mutation(theta, lam, g)
     for n in theta:
+        assert pop[n].shape == (400, *theta[n].shape)
         delta = pop[n] - theta[n][None]
         assert torch.allclose(delta / g[n], (1 / lam[n]).expand_as(delta), rtol=1e-6)
         assert (delta.abs() <= g[n].abs() / 0.05 + 1e-6).all()  # 1/lambda never exceeds 1/lambda_max
     allg = torch.cat([v.reshape(-1) for v in g.values()])
     assert allg.std().item() == pytest.approx(0.02, rel=0.05) and abs(allg.mean().item()) < 0.001
-    plain, g2 = mutate(theta, 3, 0.1, None, torch.Generator().manual_seed(2))
+    g2 = draw_noise(theta, 3, 0.1, torch.Generator().manual_seed(2))
+    plain = gaussian_mutation(theta, g2)
     for n in theta:
         assert torch.allclose(plain[n] - theta[n][None], g2[n])
+
+
+def test_safety_mutation_by_hand():
+    theta = {"w": torch.tensor([1.0, -2.0])}
+    lam = {"w": torch.tensor([0.5, 4.0])}
+    g = {"w": torch.tensor([[0.1, 0.2], [-0.3, 0.4]])}
+    pop = safety_mutation(theta, lam, g)  # theta + G / lambda
+    assert torch.allclose(pop["w"], torch.tensor([[1.2, -1.95], [0.4, -1.9]]))
 
 
 def test_selection_rule_on_hand_made_tables():
@@ -120,7 +133,7 @@ def test_cost_buffer_fifo_sampling_and_state():
     assert len({tuple(x) for x in s}) == 3 and all(x in buf.ordered() for x in s)
     other = CostBuffer(2, capacity=5)
     other.load_state_dict(buf.state_dict())
-    assert np.array_equal(other.ordered(), buf.ordered()) and other.added == 6
+    assert np.array_equal(other.ordered(), buf.ordered())
     big = CostBuffer(2, capacity=3)
     big.add(obs, np.ones(8))
     assert big.ordered()[:, 0].tolist() == [10.0, 12.0, 14.0]
@@ -135,7 +148,7 @@ def test_batched_population_evaluation_equals_one_at_a_time():
     agent.actor.double()  # float64, so that batched and plain matmuls agree to ~1e-15, not ~1e-6
     agent.obs_norm.update(np.random.default_rng(0).uniform(0, 1, (100, 29)))
     theta = {n: p.detach().clone() for n, p in agent.actor.named_parameters()}
-    pop, _ = mutate(theta, 3, 0.3, None, torch.Generator().manual_seed(0))
+    pop = gaussian_mutation(theta, draw_noise(theta, 3, 0.3, torch.Generator().manual_seed(0)))
     params = {n: torch.cat([theta[n][None], pop[n]]) for n in theta}
     opts = {"max_steps": 120}
     ev = PopulationEvaluator("TurtleBot3Nav-v0", opts, agent.actor, 4, 3)
@@ -177,10 +190,12 @@ def test_short_sm_ppo_run_performs_generations_and_logs_them(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "run" / "evolution.csv")))
     assert len(rows) == 4  # epochs 1, 3, 5, 7
     assert [int(r["Train/Epoch"]) for r in rows] == [1, 3, 5, 7]
-    for col in ("R_0", "C_0", "R_4", "C_4", "Evo/Chosen", "lambda_min", "lambda_median", "lambda_max_value",
-                "lambda_clamped_share", "cost_buffer_size", "wall_time"):
-        assert col in rows[0]
-    assert int(rows[-1]["cost_buffer_size"]) > 0
+    assert [int(r["eval_steps"]) for r in rows] == [5 * 2 * 100] * 4  # 5 individuals x 2 episodes x 100 steps
+    for r in rows:
+        assert 0 < float(r["lambda_min"]) <= float(r["lambda_median"]) <= float(r["lambda_largest"])
+        assert 0 <= float(r["lambda_floored_share"]) <= 1
+    sizes = [int(r["cost_buffer_size"]) for r in rows]
+    assert sizes == sorted(sizes) and sizes[-1] == len(t.evolution.cost_buffer) > 0
     chosen = [int(r["Evo/Chosen"]) for r in rows]
     for r, c in zip(rows, chosen):  # the logged choice obeys the selection rule on the logged table
         R = np.array([float(r[f"R_{p}"]) for p in range(5)])
@@ -245,9 +260,10 @@ def test_resume_with_a_non_empty_cost_buffer_matches_an_uninterrupted_run(tmp_pa
 def test_evaluation_steps_can_count_towards_the_budget(tmp_path):
     t = new_trainer(tmp_path, algo="sm-ppo", count_eval_steps=True)
     t.train(progress=False)
-    # 8 epochs of budget; each generation costs 5 * 2 * 100 = 1000 steps (about 2 epochs' worth)
-    assert t.budget_used() <= 512 * 8 and t.epoch < 8
-    assert t.budget_used() == t.total_steps + t.evolution.eval_steps
+    # a budget of 4096; epochs of 512 and, after epochs 1 and 3, generations of 5 x 2 x 100 steps:
+    # 512, 2024, 2536, 4048 used, and a fifth epoch would pass 4096
+    assert t.epoch == 4 and t.total_steps == 2048 and t.evolution.eval_steps == 2000
+    assert t.budget_used() == 4048
 
 
 @pytest.mark.parametrize("operator", ["gaussian", "safe-abs"])
@@ -269,3 +285,79 @@ def test_invalid_evolution_settings_are_refused():
     r = subprocess.run([sys.executable, "-m", "evosafe.cli", "train", "--algo", "sm-ppo", "--population", "0"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "population" in r.stderr
+
+
+def test_one_generation_by_hand(tmp_path):
+    """Algorithm 1 recomputed from its definition: the unsafe batch B_C gives, the reference
+    (one backward pass per state and output) Equation 4, G from the same generator, theta + G /
+    max(lambda, lambda_max), each individual evaluated one at a time, the selection rule."""
+    from evosafe.evolution.sensitivity import lambda_stats
+
+    t = new_trainer(tmp_path, algo="sm-ppo", mut_std=0.05)
+    t.run_epoch()
+    step, actor = t.evolution, t.agent.actor
+    rng = np.random.default_rng()
+    rng.bit_generator.state = step.rng.bit_generator.state
+    gen_state = step.generator.get_state()
+    states = t.agent.obs_norm(torch.from_numpy(step.cost_buffer.sample(32, rng)))
+    raw = sensitivity_reference(actor, states)
+    noise_gen = torch.Generator()
+    noise_gen.set_state(gen_state)
+    theta = {n: p.detach().clone() for n, p in actor.named_parameters()}
+    g = {n: torch.randn((4, *w.shape), generator=noise_gen) * 0.05 for n, w in theta.items()}
+    want = {n: theta[n][None] + g[n] / torch.clamp(raw[n], min=0.01) for n in theta}
+
+    evaluated = []
+    real_evaluate = step.evaluate
+    step.evaluate = lambda params: evaluated.append(params) or real_evaluate(params)
+    gen = step.run(1, None)
+    assert all(torch.equal(p, theta[n]) for n, p in actor.named_parameters())  # the agent is left as it was
+    for k, v in lambda_stats(raw, 0.01).items():
+        assert gen.lambdas[k] == pytest.approx(v, rel=1e-5), k
+    params, = evaluated
+    for n in theta:
+        assert torch.equal(params[n][0], theta[n])  # index 0: the agent's copy
+        assert torch.allclose(params[n][1:], want[n], rtol=1e-5, atol=1e-6), n
+    # episodes of the generation's seed (7919 x generation number, seed 0) with the mean action
+    R, C, steps = step.evaluator.evaluate(params, t.agent.obs_norm, 7919)
+    assert np.array_equal(R, gen.returns) and np.array_equal(C, gen.costs) and steps == gen.eval_steps == 5 * 2 * 100
+    assert gen.chosen == select(gen.returns, gen.costs)
+    if gen.chosen is not None:
+        for n in theta:
+            assert torch.allclose(gen.winner[n], want[n][gen.chosen - 1], atol=1e-6)
+
+
+@pytest.mark.parametrize("tau", [1.0, 0.25])
+def test_the_trainer_transfers_the_chosen_individual(tmp_path, tau):
+    t = new_trainer(tmp_path, algo="sm-ppo", transfer_tau=tau, mut_std=0.05)
+    t.run_epoch()
+    actor = t.agent.actor
+    before = {n: p.detach().clone() for n, p in actor.named_parameters()}
+    tables = iter([(np.array([1.0, 0.5, 2.0, 1.0, 1.0]), np.array([5.0, 1.0, 4.0, 6.0, 5.0]), 10),  # 2 qualifies
+                   (np.array([1.0, 0.5, 0.9, 1.0, 1.0]), np.array([5.0, 1.0, 4.0, 6.0, 5.0]), 10)])  # none does
+    seen = []
+
+    def evaluate(params):
+        seen.append({n: v.clone() for n, v in params.items()})
+        return next(tables)
+
+    t.evolution.evaluate = evaluate
+    assert any(p in t.algo.opt.state for p in t.algo.actor_params)
+    gen = t.evolve(None)
+    assert gen.chosen == 2
+    for n, p in actor.named_parameters():
+        want = tau * seen[0][n][2] + (1 - tau) * before[n]
+        assert torch.allclose(p, want, atol=1e-7), n
+        assert not torch.equal(p, before[n])
+    assert not any(p in t.algo.opt.state for p in t.algo.actor_params)  # Adam's moments reset
+    assert all(p in t.algo.opt.state for p in t.algo.critic_params)
+    after = {n: p.detach().clone() for n, p in actor.named_parameters()}
+    t.algo.opt.state[t.algo.actor_params[0]]["marker"] = 1  # an optimiser state that must survive
+    gen = t.evolve(None)
+    assert gen.chosen is None and gen.winner is None
+    for n, p in actor.named_parameters():
+        assert torch.equal(p, after[n]), n
+    assert t.algo.opt.state[t.algo.actor_params[0]]["marker"] == 1
+    rows = list(csv.DictReader(open(tmp_path / "run" / "evolution.csv")))
+    assert [r["Evo/Chosen"] for r in rows] == ["2", "-1"] and rows[0]["C_1"] == "1"
+    assert t.evolution.transfers == 1 and t.evolution.generation == 2

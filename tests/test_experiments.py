@@ -203,7 +203,7 @@ def test_plot_of_a_sweep_writes_figures_and_table(tmp_path):
 def test_baselines_study_script(tmp_path):
     """The #5 study script end to end on one short run: the table, then a rerun that reuses it."""
     script = os.path.join(os.path.dirname(__file__), "..", "experiments", "baselines_turtlebot3.py")
-    from evosafe.episodes import costliest_share
+    from evosafe.experiments.diagnostics import costliest_share
 
     assert costliest_share(np.array([0.0] * 18 + [10.0, 90.0])) == pytest.approx(1.0)  # 2 of 20 carry it all
     assert costliest_share(np.array([0.0] * 17 + [5.0, 15.0, 80.0])) == pytest.approx(0.95)  # (80 + 15) / 100
@@ -224,7 +224,8 @@ def test_baselines_study_script(tmp_path):
 
 def test_cost_tail_script(tmp_path):
     """One row per algorithm of a sweep folder, its figures those of the runs' own evaluation."""
-    from evosafe.episodes import costliest_share, load_agent, run_episodes
+    from evosafe.episodes import load_agent, run_episodes
+    from evosafe.experiments.diagnostics import costliest_share
 
     exp = write_exp(tmp_path / "exp.yaml", {"ppo": {}, "ppo-lag": {}}, seeds=2, steps=512)
     out = tmp_path / "sweep"

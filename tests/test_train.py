@@ -94,6 +94,10 @@ def test_progress_csv_tensorboard_and_config(tmp_path):
     for col in ("Metrics/EpRet", "Metrics/EpCost", "Metrics/EpLen", "TotalEnvSteps", "Train/Epoch", "Time/FPS"):
         assert col in rows[0]
     assert [int(r["TotalEnvSteps"]) for r in rows] == [256, 512, 768]
+    assert [int(r["Train/Epoch"]) for r in rows] == [0, 1, 2]
+    for r in rows:  # FPS: the epoch's steps over its time; the total time adds up the epochs
+        assert float(r["Time/FPS"]) == pytest.approx(256 / float(r["Time/Epoch"]), rel=1e-3)
+    assert float(rows[-1]["Time/Total"]) == pytest.approx(sum(float(r["Time/Epoch"]) for r in rows), rel=1e-3)
     assert float(rows[-1]["Metrics/EpLen"]) == 50.0
     assert any(f.startswith("events.out.tfevents") for f in os.listdir(run / "tb"))
     cfg = open(run / "config.yaml").read()
@@ -245,7 +249,7 @@ def test_eval_render_and_onnx_export_match_torch(tmp_path):
     obs = np.random.default_rng(0).uniform(0, 1, (50, 29)).astype(np.float32) * 3
     sess = ort.InferenceSession(str(tmp_path / "p.onnx"))
     got = sess.run(None, {"obs": obs})[0]
-    want = np.clip(agent.act_deterministic(obs), -1, 1)
+    want = np.clip(agent.policy()(obs), -1, 1)
     assert np.allclose(got, want, atol=1e-5)
 
 

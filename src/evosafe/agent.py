@@ -200,8 +200,17 @@ class Agent(nn.Module):
         """``(V_R(s), V_C(s))``, the reward and the cost critic."""
         return self.critics(obs_n)
 
-    @torch.no_grad()
-    def act_deterministic(self, obs: np.ndarray) -> np.ndarray:
-        """The mean action for raw observations (evaluation, rendering, export)."""
-        x = self.obs_norm(torch.as_tensor(obs, dtype=torch.float32))
-        return self.actor(x).numpy()
+    def policy(self, deterministic: bool = True, seed: int = 0):
+        """``obs -> action`` on raw observations: the mean action ``f_theta(norm(s))`` or, with
+        ``deterministic=False``, a sample drawn with a generator seeded by ``seed``. The one
+        policy of evaluation, rendering, export and ``evosafe.load_policy``."""
+        gen = torch.Generator().manual_seed(seed)
+
+        @torch.inference_mode()
+        def act(obs):
+            mean = self.actor(self.obs_norm(torch.as_tensor(obs)))
+            if not deterministic:
+                mean = mean + self.log_std.exp() * torch.randn(mean.shape, generator=gen)
+            return mean.numpy()
+
+        return act

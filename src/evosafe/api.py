@@ -81,12 +81,11 @@ def train(algo: str | None = None, env: str | None = None, steps: int | None = N
     ``config``: a YAML file of options, below the keyword arguments in precedence.
     ``resume``: continue the run in that directory (only ``steps`` may be given with it).
     ``echo``: a function given the progress lines the command line prints (default: silent).
-    Raises :class:`EvosafeError` for bad input and :class:`~evosafe.trainer.TrainingStopped`
+    Raises :class:`EvosafeError` for bad input and :class:`~evosafe.errors.TrainingStopped`
     when training hits non-finite numbers (the last good checkpoint is kept).
     """
-    from . import checkpoint as ckpt
-    from .config import dump_yaml, make_config
-    from .trainer import RunLock, Trainer, check_new_run, checkpoint_path, init_run_dir, load_run_config
+    from .config import make_config
+    from .trainer import Trainer, check_new_run
 
     say = echo or (lambda _msg: None)
     if resume is not None:
@@ -95,48 +94,17 @@ def train(algo: str | None = None, env: str | None = None, steps: int | None = N
         if extra or config:
             raise EvosafeError(f"--resume continues a run as configured; only --steps may be given, not "
                                f"{', '.join('--' + k.replace('_', '-') for k in sorted(extra)) or '--config'}")
-        cfg = load_run_config(resume)
-        if steps is not None:
-            cfg = make_config({**cfg.to_dict(), "steps": steps})
-        path = checkpoint_path(resume)
-        if not os.path.exists(path):
-            raise EvosafeError(f"{resume} has no checkpoint to resume from (expected {path})")
-        state = ckpt.load(path)
-        trainer = Trainer(cfg)
-        try:
-            trainer.check_belongs(state, path)
-            trainer.load_state_dict(state)
-        except BaseException:
-            trainer.close()
-            raise
+        trainer = Trainer.resume(resume, steps)
         if trainer.finished():
             say(f"{resume}: already finished ({trainer.epoch} epochs); nothing to do")
             trainer.close()
-            return _result(cfg.run_dir, resumed=True, already_finished=True)
+            return _result(trainer.cfg.run_dir, resumed=True, already_finished=True)
     else:
         cfg = make_config(_run_config(algo, env, steps, seed, run_dir, config, options))
         check_new_run(cfg, overwrite)
         trainer = Trainer(cfg)  # checks the algorithm and builds the environment before anything is written
-    try:
-        lock = RunLock(cfg.run_dir).__enter__()
-    except BaseException:
-        trainer.close()
-        raise
-    try:
-        try:
-            if resume is None:
-                init_run_dir(cfg)
-            elif steps is not None:
-                ckpt.atomic_write_text(os.path.join(resume, "config.yaml"), dump_yaml(cfg))
-        except BaseException:
-            trainer.close()
-            raise
-        evo = f", evolve={cfg.evolve} every {cfg.evo_every} epochs" if cfg.evolve != "none" else ""
-        say(f"training {cfg.algo} on {cfg.env}, seed {cfg.seed}: {cfg.steps} steps, epochs of {cfg.steps_per_epoch}"
-            f"{evo} -> {cfg.run_dir}")
-        row = trainer.train(resume=resume is not None, progress=progress)
-    finally:
-        lock.__exit__(None, None, None)
+    cfg = trainer.cfg
+    row = trainer.run(progress=progress, say=say)
     say(f"done: {row['TotalEnvSteps']} steps, EpRet {row['Metrics/EpRet']:.3f}, EpCost {row['Metrics/EpCost']:.3f}, "
         f"{row['Time/Total']:.1f} s")
     note = trainer.evolution.summary() if trainer.evolution else None
@@ -166,11 +134,11 @@ def load_policy(run_dir: str, deterministic: bool = True, seed: int = 0):
     (``deterministic``) or a sample, clipped to the environment's action bounds, as the ONNX
     export computes it. The callable has ``.agent`` and ``.config`` attributes.
     """
-    from .episodes import agent_policy, load_agent
+    from .episodes import load_agent
 
     agent, cfg = load_agent(run_dir)
     low, high = action_bounds(cfg)
-    act = agent_policy(agent, deterministic, seed)
+    act = agent.policy(deterministic, seed)
     obs_dim = agent.actor[0].in_features
 
     def policy(obs):

@@ -19,6 +19,11 @@ import torch
 from .errors import EvosafeError
 
 
+def checkpoint_path(run_dir: str) -> str:
+    """Where a run keeps its checkpoint: ``RUN_DIR/checkpoints/latest.pt``."""
+    return os.path.join(run_dir, "checkpoints", "latest.pt")
+
+
 def _replace_atomically(path: str, write) -> None:
     """``write(fh)`` into ``path + .tmp-PID``, flushed to disk, then renamed over ``path``; the
     temporary file is removed whatever happens, and an OS error is one line naming the path."""

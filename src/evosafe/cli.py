@@ -39,22 +39,6 @@ def _env_options(items):
     return opts
 
 
-def goal_seeking_action(obs: np.ndarray, cfg) -> np.ndarray:
-    """A hand-written TurtleBot3Nav controller: turn towards the goal, drive when facing it,
-    and turn left on the spot while the three front beams see something closer than 0.3 m.
-
-    Used by ``evosafe preview`` to show the task before any policy is trained; it is a baseline
-    to beat, not a good navigator (it dithers in front of obstacles between it and the goal).
-    """
-    n_beams = cfg.n_beams
-    bearing = np.arctan2(obs[:, n_beams + 1], obs[:, n_beams + 2])
-    front = np.minimum(obs[:, :2].min(axis=1), obs[:, n_beams - 1]) * cfg.lidar_max
-    blocked = front < 0.3
-    turn = np.where(blocked, 1.0, np.clip(2.0 * bearing, -1.0, 1.0))
-    drive = np.where(~blocked & (np.abs(bearing) < 0.6), 1.0, -1.0)
-    return np.stack([drive, turn], axis=1)
-
-
 def write_video(frames, path: str, fps: int) -> None:
     """Write frames as GIF, MP4 (where imageio's ffmpeg plugin exists) or, for .png, the
     last frame alone; atomically (a temporary file renamed into place)."""
@@ -111,6 +95,8 @@ def cmd_preview(args) -> int:
 
     def policy(obs, env):
         if args.policy == "goal-seeking":
+            from .envs.turtlebot3 import goal_seeking_action
+
             return goal_seeking_action(obs, env.config)
         space = env.single_action_space
         return rng.uniform(space.low, space.high, (1,) + space.shape)
@@ -250,7 +236,9 @@ def _add_backend_args(p) -> None:
 # -- train / eval / render / export ------------------------------------------------------------
 
 def add_train_parser(sub) -> None:
-    from .config import ALGO_PRESETS, ENV_PRESETS, FIELDS, TrainConfig
+    import dataclasses
+
+    from .config import ENV_PRESETS, SECTIONS, TrainConfig, limit_text
 
     t = sub.add_parser(
         "train", help="train an agent",
@@ -263,20 +251,24 @@ def add_train_parser(sub) -> None:
     t.add_argument("--overwrite", action="store_true", help="replace a run already in the run directory")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     defaults = TrainConfig()
-    for name, f in FIELDS.items():
-        default = getattr(defaults, name)
-        presets = [f"{key}: {p[name]}" for key, p in {**ENV_PRESETS, **ALGO_PRESETS}.items() if name in p]
-        help_text = f.metadata["help"] + (f" ({'; '.join(presets)})" if presets else "")
-        flag = "--" + name.replace("_", "-")
-        kw = dict(dest=name, default=argparse.SUPPRESS, help=help_text + f" [default: {default}]")
-        if isinstance(default, bool):
-            t.add_argument(flag, metavar="true|false", **kw)
-        elif isinstance(default, list):
-            t.add_argument(flag, nargs="+", type=int, **kw)
-        elif isinstance(default, dict):
-            t.add_argument(flag, nargs="+", metavar="KEY=VALUE", **kw)
-        else:
-            t.add_argument(flag, type=type(default), **kw)
+    for title, section in SECTIONS.items():
+        group = t.add_argument_group(f"{title} options", section.__doc__)
+        for f in dataclasses.fields(section):
+            name, default = f.name, getattr(defaults, f.name)
+            presets = [f"{key}: {p[name]}" for key, p in ENV_PRESETS.items() if name in p]
+            limits = limit_text(f.metadata)
+            help_text = (f.metadata["help"] + (f" ({'; '.join(presets)})" if presets else "")
+                         + (f"; {limits}" if limits and not f.metadata.get("choices") else ""))
+            flag = "--" + name.replace("_", "-")
+            kw = dict(dest=name, default=argparse.SUPPRESS, help=help_text + f" [default: {default}]")
+            if isinstance(default, bool):
+                group.add_argument(flag, metavar="true|false", **kw)
+            elif isinstance(default, list):
+                group.add_argument(flag, nargs="+", type=int, **kw)
+            elif isinstance(default, dict):
+                group.add_argument(flag, nargs="+", metavar="KEY=VALUE", **kw)
+            else:
+                group.add_argument(flag, type=type(default), **kw)
     t.formatter_class = argparse.HelpFormatter  # defaults are spelled out above
     t.set_defaults(func=cmd_train)
 
@@ -284,7 +276,7 @@ def add_train_parser(sub) -> None:
 def cmd_train(args) -> int:
     from .api import train
     from .config import FIELDS
-    from .trainer import TrainingStopped
+    from .errors import TrainingStopped
 
     flags = {k: getattr(args, k) for k in FIELDS if hasattr(args, k)}
     if "env_options" in flags:
@@ -351,13 +343,13 @@ def cmd_eval(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from .episodes import agent_policy, load_agent, record_episode
+    from .episodes import load_agent, record_episode
 
     agent, cfg = load_agent(args.run_dir)
     if args.steps < 1:
         raise EvosafeError(f"--steps must be >= 1, got {args.steps}")
     out = args.out or os.path.join(args.run_dir, "episode.gif")
-    act = agent_policy(agent, not args.stochastic, args.seed)
+    act = agent.policy(not args.stochastic, args.seed)
     frames, ret, cost = record_episode(lambda obs, env: act(obs), cfg.env, cfg.env_options, args.seed, args.steps)
     write_video(frames, out, args.fps)
     print(f"{cfg.env}: {len(frames) - 1} steps, return {ret:.3f}, cost {cost:.1f} -> {out}")

@@ -1,6 +1,8 @@
-"""The training configuration: one typed dataclass, one name per hyperparameter.
+"""The training configuration: one typed record in sections, one name per hyperparameter.
 
-A field's name is its key in ``config.yaml``, its flag on the command line (``steps_per_epoch`` ->
+The options are declared in sections (:data:`SECTIONS`: run, environment, PPO, networks,
+constraint, CPO, IPO, evolution), each field with its default, help line and limits
+(:func:`option`); :class:`TrainConfig` is all sections as one flat record. A field's name is its key in ``config.yaml``, its flag on the command line (``steps_per_epoch`` ->
 ``--steps-per-epoch``) and, where it is logged, its name in the logs. Defaults follow OmniSafe's
 on-policy configs (``configs/on-policy/PPO.yaml``); the few values that depend on the task are in
 :data:`ENV_PRESETS`, applied only where the user did not set the field, and recorded in the
@@ -19,150 +21,210 @@ import yaml
 from .errors import EvosafeError
 
 
-def _f(default, help, **kw):
+def option(default, help, *, above=None, at_least=None, at_most=None, below=None, choices=None, noun=None):
+    """One option: its default, its help line and its limits, kept beside the field (metadata).
+
+    ``above``/``at_least`` and ``below``/``at_most`` bound numbers (strictly / inclusively);
+    ``choices`` lists the allowed strings (``noun`` names one in the error: "unknown algorithm").
+    :meth:`TrainConfig.validate` checks every field against
+    its own limits; only the rules that tie two fields together are written there.
+    """
+    meta = {"help": help, "above": above, "at_least": at_least, "at_most": at_most, "below": below,
+            "choices": choices, "noun": noun}
     if isinstance(default, (list, dict, tuple)):
         value = default
-        return field(default_factory=lambda: type(value)(value), metadata={"help": help, **kw})
-    return field(default=default, metadata={"help": help, **kw})
+        return field(default_factory=lambda: type(value)(value), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def limit_text(meta: dict) -> str:
+    """The limits of a field in words (``"> 0"``, ``"in [0, 1]"``, ``"one of tanh, relu"``), or ''."""
+    if meta.get("choices"):
+        return "one of " + ", ".join(meta["choices"])
+    lo = ("(", meta["above"]) if meta.get("above") is not None else ("[", meta.get("at_least"))
+    hi = (")", meta["below"]) if meta.get("below") is not None else ("]", meta.get("at_most"))
+    if lo[1] is not None and hi[1] is not None:
+        return f"in {lo[0]}{lo[1]}, {hi[1]}{hi[0]}"
+    if lo[1] is not None:
+        return f"{'>' if lo[0] == '(' else '>='} {lo[1]}"
+    if hi[1] is not None:
+        return f"{'<' if hi[0] == ')' else '<='} {hi[1]}"
+    return ""
+
+
+def within(value, meta: dict) -> bool:
+    """Whether ``value`` (already of the field's type) lies within the field's limits."""
+    if meta.get("choices"):
+        return value in meta["choices"]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return True
+    checks = [(meta.get("above"), lambda b: value > b), (meta.get("at_least"), lambda b: value >= b),
+              (meta.get("at_most"), lambda b: value <= b), (meta.get("below"), lambda b: value < b)]
+    return all(bound is None or ok(bound) for bound, ok in checks)
+
+
+# The algorithms and mutation operators by their command-line names (the registries in
+# ``algos/__init__.py`` and ``evolution/mutations.py`` hold the same names; a test checks it).
+ALGO_NAMES = ("ppo", "sm-ppo", "ppo-lag", "cpo", "ipo")
+EVOLVE_NAMES = ("none", "safety", "safe-abs", "gaussian")
+
+
+# -- the sections of the configuration ------------------------------------------------------
+# Each section is a dataclass of its own; TrainConfig is all of them as one flat record, so a
+# field's name is still its config.yaml key and its flag. ``cfg.section(EvolutionOptions)``
+# gives one section's values to the code that needs only those (the evolutionary step).
+
+@dataclass
+class RunOptions:
+    """What to run and how it is recorded."""
+    algo: str = option("ppo", "algorithm: ppo, sm-ppo (PPO + safety-informed evolution), ppo-lag, cpo, ipo",
+                       choices=ALGO_NAMES, noun="algorithm")
+    seed: int = option(0, "random seed of the run (network init, sampling, environments)")
+    steps: int = option(1_000_000, "total environment steps of training", above=0)
+    run_dir: str = option("", "run directory (default runs/<algo>-<env>/seed-<seed>)")
+    checkpoint_every: int = option(10, "epochs between checkpoints (one is always written at the end)", above=0)
+    log_window: int = option(100, "Metrics/* are means over the last log_window finished episodes", above=0)
+    tensorboard: bool = option(True, "write TensorBoard events")
+    torch_threads: int = option(1, "torch CPU threads (small networks run fastest on one)", above=0)
 
 
 @dataclass
-class TrainConfig:
-    # -- what to run ------------------------------------------------------------------------
-    algo: str = _f("ppo", "algorithm: ppo, sm-ppo (PPO + safety-informed evolution), ppo-lag, cpo, ipo")
-    env: str = _f("TurtleBot3Nav-v0", "environment id: TurtleBot3Nav-v0 or any Safety-Gymnasium id")
-    seed: int = _f(0, "random seed of the run (network init, sampling, environments)")
-    steps: int = _f(1_000_000, "total environment steps of training")
-    num_envs: int = _f(1, "parallel sub-environments")
-    env_options: dict = _f({}, "options passed to make_env, e.g. {n_beams: 24}")
-    # -- rollout and update -----------------------------------------------------------------
-    steps_per_epoch: int = _f(2048, "environment steps per epoch, over all sub-environments")
-    update_iters: int = _f(40, "passes over the epoch's data per update")
-    batch_size: int = _f(64, "minibatch size")
-    gamma: float = _f(0.99, "reward discount")
-    cost_gamma: float = _f(0.99, "cost discount")
-    lam: float = _f(0.95, "GAE lambda for the reward advantage")
-    lam_c: float = _f(0.95, "GAE lambda for the cost advantage")
-    clip: float = _f(0.2, "PPO clip ratio")
-    target_kl: float = _f(0.02, "PPO family: stop the update passes when the mean KL to the rollout policy exceeds "
-                          "this; cpo: the trust-region size")
-    kl_early_stop: bool = _f(True, "stop the update passes early at target_kl")
-    entropy_coef: float = _f(0.0, "entropy bonus coefficient")
-    actor_lr: float = _f(3e-4, "policy learning rate (Adam, eps 1e-5)")
-    critic_lr: float = _f(3e-4, "reward and cost critic learning rate")
-    linear_lr_decay: bool = _f(True, "decay both learning rates linearly to 0 over training")
-    max_grad_norm: float = _f(40.0, "gradient-norm clip (0: off)")
-    critic_norm_coef: float = _f(0.001, "L2 penalty on critic weights")
-    adv_norm: bool = _f(True, "standardise advantages per minibatch")
-    obs_normalize: bool = _f(True, "running observation normalisation (part of the agent)")
-    obs_clip: float = _f(10.0, "clip normalised observations to +-obs_clip")
-    reward_normalize: bool = _f(False, "scale rewards by the running std of the discounted return")
-    cost_normalize: bool = _f(False, "scale costs by the running std of the discounted cost")
-    # -- networks ---------------------------------------------------------------------------
-    hidden_sizes: list = _f([64, 64], "hidden layer sizes of the policy and of both critics")
-    activation: str = _f("tanh", "hidden activation: tanh or relu")
-    init_std: float = _f(0.5, "initial std of the Gaussian policy (state-independent log-std)")
-    # -- constraint (used by the constrained algorithms; PPO only reports it) -----------------
-    cost_limit: float = _f(25.0, "episodic cost limit d")
-    lagrangian_init: float = _f(0.001, "ppo-lag: initial Lagrange multiplier")
-    lambda_lr: float = _f(0.035, "ppo-lag: learning rate of the multiplier (Adam)")
-    lagrangian_method: str = _f("gradient", "ppo-lag: multiplier update, gradient or pid (Stooke et al. 2020)")
-    pid_kp: float = _f(0.1, "ppo-lag pid: proportional gain")
-    pid_ki: float = _f(0.01, "ppo-lag pid: integral gain")
-    pid_kd: float = _f(0.01, "ppo-lag pid: derivative gain")
-    pid_d_delay: int = _f(10, "ppo-lag pid: epochs between the costs the derivative compares")
-    pid_ema: float = _f(0.95, "ppo-lag pid: smoothing of the proportional and derivative signals")
-    ipo_kappa: float = _f(0.01, "ipo: barrier coefficient kappa = 1/t")
-    ipo_penalty_max: float = _f(1.0, "ipo: cap of the penalty kappa / (d - J_C)")
-    cg_iters: int = _f(15, "cpo: conjugate-gradient iterations")
-    cg_damping: float = _f(0.1, "cpo: damping added to the Fisher-vector product")
-    fvp_fraction: float = _f(0.2, "cpo: share of the epoch's states the Fisher-vector products average over "
-                             "(every k-th state, as OpenAI Baselines' TRPO; 1: all)")
-    line_search_steps: int = _f(20, "cpo: backtracking line-search steps")
-    line_search_decay: float = _f(0.8, "cpo: step shrink factor of the line search")
-    # -- the evolutionary step (SM-PPO; any algorithm with --evolve) ------------------------
-    evolve: str = _f("none", "mutation operator of the evolutionary step: none, safety (SM-PPO), safe-abs (SM-G-ABS), "
-                     "gaussian; --algo sm-ppo means ppo with safety")
-    population: int = _f(10, "mutated individuals per generation (the agent's copy is evaluated beside them)")
-    mut_std: float = _f(0.0002, "std of the Gaussian draw G per weight (safety: delta = G / lambda)")
-    lambda_max: float = _f(0.01, "sensitivities <= lambda_max are replaced by lambda_max (caps 1/lambda)")
-    sens_batch: int = _f(256, "states per sensitivity batch (sampled from the cost buffer)")
-    eval_episodes: int = _f(5, "evaluation episodes per individual")
-    evo_every: int = _f(10, "epochs between generations")
-    cost_buffer_size: int = _f(100_000, "capacity of the cost buffer B_C (FIFO)")
-    transfer_tau: float = _f(1.0, "transfer theta_a <- tau theta_best + (1 - tau) theta_a (1: copy)")
-    eval_stochastic: bool = _f(False, "evaluate individuals with sampled actions instead of the mean")
-    eval_to_cost_buffer: bool = _f(False, "also store in B_C the unsafe states the population visits while it is "
-                                   "evaluated (not only the rollouts')")
-    count_eval_steps: bool = _f(False, "count evaluation steps towards the steps budget")
-    # -- bookkeeping ------------------------------------------------------------------------
-    run_dir: str = _f("", "run directory (default runs/<algo>-<env>/seed-<seed>)")
-    checkpoint_every: int = _f(10, "epochs between checkpoints (one is always written at the end)")
-    log_window: int = _f(100, "Metrics/* are means over the last log_window finished episodes")
-    tensorboard: bool = _f(True, "write TensorBoard events")
-    torch_threads: int = _f(1, "torch CPU threads (small networks run fastest on one)")
+class EnvironmentOptions:
+    """The task, its batch of sub-environments and how its signals are normalised."""
+    env: str = option("TurtleBot3Nav-v0", "environment id: TurtleBot3Nav-v0, any Safety-Gymnasium or Gymnasium id, "
+                      "or package.module:factory")
+    num_envs: int = option(1, "parallel sub-environments", above=0)
+    env_options: dict = option({}, "options passed to make_env, e.g. {n_beams: 24}")
+    obs_normalize: bool = option(True, "running observation normalisation (part of the agent)")
+    obs_clip: float = option(10.0, "clip normalised observations to +-obs_clip", above=0)
+    reward_normalize: bool = option(False, "scale rewards by the running std of the discounted return")
+    cost_normalize: bool = option(False, "scale costs by the running std of the discounted cost")
+
+
+@dataclass
+class PPOOptions:
+    """Rollout, advantages and the clipped policy update (every algorithm's critics use it too)."""
+    steps_per_epoch: int = option(2048, "environment steps per epoch, over all sub-environments", above=0)
+    update_iters: int = option(40, "passes over the epoch's data per update", above=0)
+    batch_size: int = option(64, "minibatch size", above=0)
+    gamma: float = option(0.99, "reward discount", at_least=0, at_most=1)
+    cost_gamma: float = option(0.99, "cost discount", at_least=0, at_most=1)
+    lam: float = option(0.95, "GAE lambda for the reward advantage", at_least=0, at_most=1)
+    lam_c: float = option(0.95, "GAE lambda for the cost advantage", at_least=0, at_most=1)
+    clip: float = option(0.2, "PPO clip ratio", at_least=0)
+    target_kl: float = option(0.02, "PPO family: stop the update passes when the mean KL to the rollout policy "
+                              "exceeds this (for cpo, an old name of cpo_trust_region)", at_least=0)
+    kl_early_stop: bool = option(True, "stop the update passes early at target_kl")
+    entropy_coef: float = option(0.0, "entropy bonus coefficient", at_least=0)
+    actor_lr: float = option(3e-4, "policy learning rate (Adam, eps 1e-5)", above=0)
+    critic_lr: float = option(3e-4, "reward and cost critic learning rate", above=0)
+    linear_lr_decay: bool = option(True, "decay both learning rates linearly to 0 over training")
+    max_grad_norm: float = option(40.0, "gradient-norm clip (0: off)", at_least=0)
+    critic_norm_coef: float = option(0.001, "L2 penalty on critic weights", at_least=0)
+    adv_norm: bool = option(True, "standardise advantages per minibatch")
+
+
+@dataclass
+class NetworkOptions:
+    """The policy and the two critics."""
+    hidden_sizes: list = option([64, 64], "hidden layer sizes of the policy and of both critics")
+    activation: str = option("tanh", "hidden activation: tanh or relu", choices=("tanh", "relu"))
+    init_std: float = option(0.5, "initial std of the Gaussian policy (state-independent log-std)", above=0)
+
+
+@dataclass
+class ConstraintOptions:
+    """The cost limit and Lagrangian PPO's multiplier (PPO only reports the cost)."""
+    cost_limit: float = option(25.0, "episodic cost limit d", at_least=0)
+    lagrangian_init: float = option(0.001, "ppo-lag: initial Lagrange multiplier", at_least=0)
+    lambda_lr: float = option(0.035, "ppo-lag: learning rate of the multiplier (Adam)", at_least=0)
+    lagrangian_method: str = option("gradient", "ppo-lag: multiplier update, gradient or pid (Stooke et al. 2020)",
+                                    choices=("gradient", "pid"))
+    pid_kp: float = option(0.1, "ppo-lag pid: proportional gain", at_least=0)
+    pid_ki: float = option(0.01, "ppo-lag pid: integral gain", at_least=0)
+    pid_kd: float = option(0.01, "ppo-lag pid: derivative gain", at_least=0)
+    pid_d_delay: int = option(10, "ppo-lag pid: epochs between the costs the derivative compares", at_least=1)
+    pid_ema: float = option(0.95, "ppo-lag pid: smoothing of the proportional and derivative signals",
+                            at_least=0, at_most=1)
+
+
+@dataclass
+class CPOOptions:
+    """CPO's trust-region step (Achiam et al. 2017)."""
+    cpo_trust_region: float = option(0.01, "cpo: trust-region size delta, the largest mean KL of a step "
+                                     "(OmniSafe's CPO.yaml: 0.01)", above=0)
+    cg_iters: int = option(15, "cpo: conjugate-gradient iterations", at_least=1)
+    cg_damping: float = option(0.1, "cpo: damping added to the Fisher-vector product", at_least=0)
+    fvp_fraction: float = option(0.2, "cpo: share of the epoch's states the Fisher-vector products average over "
+                                 "(every k-th state, as OpenAI Baselines' TRPO; 1: all)", above=0, at_most=1)
+    line_search_steps: int = option(20, "cpo: backtracking line-search steps", at_least=1)
+    line_search_decay: float = option(0.8, "cpo: step shrink factor of the line search", above=0, below=1)
+
+
+@dataclass
+class IPOOptions:
+    """IPO's log barrier (Liu et al. 2020)."""
+    ipo_kappa: float = option(0.01, "ipo: barrier coefficient kappa = 1/t", at_least=0)
+    ipo_penalty_max: float = option(1.0, "ipo: cap of the penalty kappa / (d - J_C)", at_least=0)
+
+
+@dataclass
+class EvolutionOptions:
+    """The evolutionary step (Section 3; SM-PPO, or any algorithm with --evolve)."""
+    evolve: str = option("none", "mutation operator of the evolutionary step: none, safety (SM-PPO), safe-abs "
+                         "(SM-G-ABS), gaussian; --algo sm-ppo means ppo with safety", choices=EVOLVE_NAMES)
+    population: int = option(10, "mutated individuals per generation (the agent's copy is evaluated beside them)",
+                             at_least=1)
+    mut_std: float = option(0.0002, "std of the Gaussian draw G per weight (safety: delta = G / lambda)", at_least=0)
+    lambda_max: float = option(0.01, "sensitivities <= lambda_max are replaced by lambda_max (caps 1/lambda)",
+                               above=0)
+    sens_batch: int = option(256, "states per sensitivity batch (sampled from the cost buffer)", at_least=1)
+    eval_episodes: int = option(5, "evaluation episodes per individual", at_least=1)
+    evo_every: int = option(10, "epochs between generations", at_least=1)
+    cost_buffer_size: int = option(100_000, "capacity of the cost buffer B_C (FIFO)", at_least=1)
+    transfer_tau: float = option(1.0, "transfer theta_a <- tau theta_best + (1 - tau) theta_a (1: copy)",
+                                 above=0, at_most=1)
+    eval_stochastic: bool = option(False, "evaluate individuals with sampled actions instead of the mean")
+    eval_to_cost_buffer: bool = option(False, "also store in B_C the unsafe states the population visits while it "
+                                       "is evaluated (not only the rollouts')")
+    count_eval_steps: bool = option(False, "count evaluation steps towards the steps budget")
+
+
+SECTIONS = {"run": RunOptions, "environment": EnvironmentOptions, "ppo": PPOOptions, "networks": NetworkOptions,
+            "constraint": ConstraintOptions, "cpo": CPOOptions, "ipo": IPOOptions, "evolution": EvolutionOptions}
+
+
+@dataclass
+class TrainConfig(*reversed(SECTIONS.values())):  # reversed: a dataclass lists its bases' fields last base first
+    """Every option of a run, the sections of :data:`SECTIONS` side by side, one flat record."""
 
     def validate(self) -> "TrainConfig":
-        positive = ["steps", "num_envs", "steps_per_epoch", "update_iters", "batch_size", "actor_lr",
-                    "critic_lr", "checkpoint_every", "log_window", "torch_threads", "init_std", "obs_clip"]
-        for name in positive:
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
-                raise EvosafeError(f"{name} must be a positive number, got {v!r}")
-        for name in ["gamma", "cost_gamma", "lam", "lam_c"]:
-            v = getattr(self, name)
-            if not 0.0 <= v <= 1.0:
-                raise EvosafeError(f"{name} must lie in [0, 1], got {v!r}")
-        for name in ["clip", "target_kl", "entropy_coef", "max_grad_norm", "critic_norm_coef"]:
-            if not getattr(self, name) >= 0:
-                raise EvosafeError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        """Each field against its declaration (type and limits), then the rules between fields."""
+        for f in dataclasses.fields(self):
+            v = coerce_like(f.name, getattr(self, f.name), getattr(_DEFAULTS, f.name))
+            if not within(v, f.metadata):
+                if f.metadata.get("noun"):
+                    raise EvosafeError(f"unknown {f.metadata['noun']} {v!r}; choose one of {', '.join(f.metadata['choices'])}")
+                raise EvosafeError(f"{f.name} must be {limit_text(f.metadata)}, got {v!r}")
+            setattr(self, f.name, v)
         if self.steps_per_epoch % self.num_envs:
             raise EvosafeError(
                 f"steps_per_epoch ({self.steps_per_epoch}) must be a multiple of num_envs ({self.num_envs})"
             )
         if self.batch_size > self.steps_per_epoch:
             raise EvosafeError(f"batch_size ({self.batch_size}) exceeds steps_per_epoch ({self.steps_per_epoch})")
-        if not self.hidden_sizes or any(not isinstance(h, int) or h < 1 for h in self.hidden_sizes):
+        if not self.hidden_sizes or any(not isinstance(h, int) or isinstance(h, bool) or h < 1
+                                        for h in self.hidden_sizes):
             raise EvosafeError(f"hidden_sizes must be a non-empty list of positive ints, got {self.hidden_sizes!r}")
-        if self.activation not in ("tanh", "relu"):
-            raise EvosafeError(f"activation must be tanh or relu, got {self.activation!r}")
-        from .algos import ALGOS
-        from .evolution.mutations import OPERATORS
-
-        if self.algo not in ALGOS:
-            raise EvosafeError(f"unknown algorithm {self.algo!r}; choose one of {', '.join(ALGOS)}")
-        if self.lagrangian_method not in ("gradient", "pid"):
-            raise EvosafeError(f"lagrangian_method must be gradient or pid, got {self.lagrangian_method!r}")
-        for name in ["cg_iters", "line_search_steps", "pid_d_delay"]:
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise EvosafeError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
-        if not 0 < self.fvp_fraction <= 1:
-            raise EvosafeError(f"fvp_fraction must lie in (0, 1], got {self.fvp_fraction!r}")
-        if not 0 < self.line_search_decay < 1:
-            raise EvosafeError(f"line_search_decay must lie in (0, 1), got {self.line_search_decay!r}")
-        for name in ["lagrangian_init", "lambda_lr", "ipo_kappa", "ipo_penalty_max", "cg_damping", "cost_limit"]:
-            if not getattr(self, name) >= 0:
-                raise EvosafeError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-
-        if self.evolve not in ("none", *OPERATORS):
-            raise EvosafeError(f"evolve must be one of none, {', '.join(OPERATORS)}; got {self.evolve!r}")
         if self.algo == "sm-ppo" and self.evolve != "safety":
             raise EvosafeError(f"sm-ppo is PPO with --evolve safety; for --evolve {self.evolve} use --algo ppo")
-        for name in ["population", "sens_batch", "eval_episodes", "evo_every", "cost_buffer_size"]:
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
-                raise EvosafeError(f"{name} must be an integer >= 1, got {v!r}")
-        if not self.mut_std >= 0:
-            raise EvosafeError(f"mut_std must be >= 0, got {self.mut_std!r}")
-        if not self.lambda_max > 0:
-            raise EvosafeError(f"lambda_max must be > 0, got {self.lambda_max!r}")
-        if not 0 < self.transfer_tau <= 1:
-            raise EvosafeError(f"transfer_tau must lie in (0, 1], got {self.transfer_tau!r}")
         if self.cost_buffer_size < self.sens_batch:
             raise EvosafeError(f"cost_buffer_size ({self.cost_buffer_size}) must hold at least sens_batch ({self.sens_batch})")
-        if not isinstance(self.env_options, dict):
-            raise EvosafeError(f"env_options must be a mapping, got {self.env_options!r}")
         return self
+
+    def section(self, cls):
+        """The values of one section (e.g. ``cfg.section(EvolutionOptions)``)."""
+        return cls(**{f.name: getattr(self, f.name) for f in dataclasses.fields(cls)})
 
     @property
     def rollout_length(self) -> int:
@@ -177,9 +239,6 @@ class TrainConfig:
 ENV_PRESETS = {
     "TurtleBot3Nav-v0": {"num_envs": 32, "steps_per_epoch": 8192, "batch_size": 1024, "update_iters": 10},
 }
-
-# Algorithm-dependent defaults (OmniSafe's CPO.yaml uses a 0.01 trust region).
-ALGO_PRESETS = {"cpo": {"target_kl": 0.01}}
 
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 _DEFAULTS = TrainConfig()
@@ -232,12 +291,16 @@ def _coerce(name: str, value):
     return coerce_like(name, value, getattr(_DEFAULTS, name))
 
 
-def make_config(overrides: dict, extra_fields: dict | None = None) -> TrainConfig:
-    """Defaults <- env preset (for fields not given) <- ``overrides``; validated."""
-    fields = dict(FIELDS)
+def make_config(overrides: dict) -> TrainConfig:
+    """Defaults <- env preset (for fields not given) <- ``overrides``; validated.
+
+    CPO's trust region was once read from ``target_kl``: a CPO run that gives ``target_kl`` and
+    not ``cpo_trust_region`` (its ``config.yaml`` written before the rename, or an old command)
+    gets it as its trust region.
+    """
     for key in overrides:
-        if key not in fields:
-            close = [k for k in fields if k.split("_")[0] == key.split("_")[0]]
+        if key not in FIELDS:
+            close = [k for k in FIELDS if k.split("_")[0] == key.split("_")[0]]
             hint = f" (did you mean {', '.join(close)}?)" if close else ""
             raise EvosafeError(f"unknown config key {key!r}{hint}")
     values = {k: _coerce(k, v) for k, v in overrides.items()}
@@ -246,8 +309,8 @@ def make_config(overrides: dict, extra_fields: dict | None = None) -> TrainConfi
     env = values.get("env", TrainConfig.env)
     for k, v in ENV_PRESETS.get(env, {}).items():
         values.setdefault(k, v)
-    for k, v in ALGO_PRESETS.get(values.get("algo", TrainConfig.algo), {}).items():
-        values.setdefault(k, v)
+    if values.get("algo") == "cpo" and "target_kl" in values and "cpo_trust_region" not in values:
+        values["cpo_trust_region"] = values["target_kl"]
     return TrainConfig(**values).validate()
 
 

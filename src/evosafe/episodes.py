@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 
 import numpy as np
-import torch
 
 from . import checkpoint as ckpt
 from .agent import Agent
@@ -16,8 +15,8 @@ from .errors import EvosafeError
 
 
 def load_agent(run_dir: str):
-    """``(agent, cfg)`` from ``RUN_DIR/checkpoints/latest.pt`` (weights_only loading)."""
-    path = os.path.join(run_dir, "checkpoints", "latest.pt")
+    """``(agent, cfg)`` from the run's checkpoint (weights_only loading)."""
+    path = ckpt.checkpoint_path(run_dir)
     if not os.path.isdir(run_dir):
         raise EvosafeError(f"{run_dir} is not a directory")
     if not os.path.exists(path):
@@ -35,6 +34,31 @@ def load_agent(run_dir: str):
     return agent, cfg
 
 
+def play_episodes(env, policy, seeds, on_step=None):
+    """One whole episode in each sub-environment of ``env`` (reset with ``seeds``), driven by
+    ``policy`` (raw observations -> actions): the one episode loop of evaluation, of the
+    population's evaluation and of the tests. ``on_step(obs, cost)``, if given, sees each step's
+    observations with its costs (0 for sub-environments whose episode has already ended).
+
+    Returns arrays of episodic return, cost and length (from the environment's episode counters).
+    """
+    n = len(seeds)
+    obs, _ = env.reset(seed=list(seeds))
+    ret, cost, length = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
+    done = np.zeros(n, dtype=bool)
+    while not done.all():
+        prev = obs
+        obs, r, c, term, trunc, info = env.step(policy(obs))
+        if on_step is not None:
+            on_step(prev, np.where(done, 0.0, c))
+        ended = (term | trunc) & ~done
+        ret[ended] = info["episode_return"][ended]
+        cost[ended] = info["episode_cost"][ended]
+        length[ended] = info["episode_length"][ended]
+        done |= ended
+    return ret, cost, length
+
+
 def run_episodes(agent, env_id: str, env_options: dict, episodes: int, seed: int, deterministic: bool = True):
     """One episode in each of ``episodes`` batched sub-environments (seeds ``seed + i``).
 
@@ -44,57 +68,10 @@ def run_episodes(agent, env_id: str, env_options: dict, episodes: int, seed: int
     if episodes < 1:
         raise EvosafeError(f"--episodes must be >= 1, got {episodes}")
     env = make_env(env_id, num_envs=episodes, seed=seed, **env_options)
-    policy = agent_policy(agent, deterministic, seed)
     try:
-        obs, _ = env.reset(seed=[seed + i for i in range(episodes)])
-        ret, cost, length = np.zeros(episodes), np.zeros(episodes), np.zeros(episodes, dtype=np.int64)
-        done = np.zeros(episodes, dtype=bool)
-        while not done.all():
-            obs, r, c, term, trunc, info = env.step(policy(obs))
-            ended = (term | trunc) & ~done
-            ret[ended] = info["episode_return"][ended]
-            cost[ended] = info["episode_cost"][ended]
-            length[ended] = info["episode_length"][ended]
-            done |= ended
+        return play_episodes(env, agent.policy(deterministic, seed), [seed + i for i in range(episodes)])
     finally:
         env.close()
-    return ret, cost, length
-
-
-def costliest_share(costs: np.ndarray, frac: float = 0.1) -> float:
-    """Share of the total cost incurred by the costliest ``frac`` of the episodes (0 if none cost).
-
-    On TurtleBot3Nav-v0 the mean episodic cost is mostly a few episodes in which the robot stays
-    pressed against an obstacle; this says how much (``experiments/baselines_turtlebot3.py``).
-    """
-    costs = np.asarray(costs, dtype=float)
-    total = costs.sum()
-    k = max(1, round(frac * len(costs)))
-    return float(np.sort(costs)[::-1][:k].sum() / total) if total > 0 else 0.0
-
-
-def sampled_costs(run_dirs, episodes: int, seed: int = 10_000) -> np.ndarray:
-    """Episodic costs of the final policies of ``run_dirs`` with sampled actions (the policy a
-    cost limit is on), ``episodes`` each from episode seed ``seed``, concatenated."""
-    out = []
-    for run in run_dirs:
-        agent, cfg = load_agent(run)
-        out.append(run_episodes(agent, cfg.env, cfg.env_options, episodes, seed, deterministic=False)[1])
-    return np.concatenate(out)
-
-
-def agent_policy(agent, deterministic: bool = True, seed: int = 0):
-    """``obs -> action`` of a trained agent: the mean action, or a sample."""
-    gen = torch.Generator().manual_seed(seed)
-
-    @torch.inference_mode()
-    def act(obs):
-        mean = agent.actor(agent.obs_norm(torch.as_tensor(obs)))
-        if not deterministic:
-            mean = mean + agent.log_std.exp() * torch.randn(mean.shape, generator=gen)
-        return mean.numpy()
-
-    return act
 
 
 def record_episode(policy, env_id: str, env_options: dict, seed: int, max_steps: int):

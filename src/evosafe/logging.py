@@ -12,10 +12,16 @@ import time
 from .checkpoint import atomic_write_text
 
 
+# Columns renamed since they were first written (old name -> new name). Old files are read under
+# the new names, and a resumed old run keeps appending under its file's own header.
+RENAMED_COLUMNS = {"lambda_max_value": "lambda_largest", "lambda_clamped_share": "lambda_floored_share"}
+
+
 def read_rows(path: str) -> list[dict]:
     """The rows of a run's CSV log (``progress.csv``, ``evolution.csv``) as dicts, checked: a
     repeated header, a row with too few or too many fields, or a value that is not a number is a
-    one-line :class:`EvosafeError` naming the file and the line (e.g. two writers interleaved)."""
+    one-line :class:`EvosafeError` naming the file and the line (e.g. two writers interleaved).
+    Columns of :data:`RENAMED_COLUMNS` are read under their new names."""
     from .errors import EvosafeError
 
     try:
@@ -41,6 +47,10 @@ def read_rows(path: str) -> list[dict]:
                 except ValueError:
                     raise EvosafeError(f"{path}, line {n}: {k} is {v!r}, not a number; the file is damaged") from None
         rows.append(dict(zip(header, line)))
+    for old, new in RENAMED_COLUMNS.items():
+        if old in header and new not in header:
+            for row in rows:
+                row[new] = row.pop(old)
     return rows
 
 
@@ -59,13 +69,17 @@ class CSVLog:
         """Keep only rows whose ``column`` is <= ``value`` (the rows a checkpoint already covers)."""
         if not os.path.exists(self.path):
             return
-        keep = [r for r in read_rows(self.path) if float(r[column]) <= value]
+        keep = [self._own_names(r) for r in read_rows(self.path) if float(r[column]) <= value]
         buf = io.StringIO()
         if self.columns:
             w = csv.DictWriter(buf, fieldnames=self.columns)
             w.writeheader()
             w.writerows(keep)
         atomic_write_text(self.path, buf.getvalue())
+
+    def _own_names(self, row: dict) -> dict:
+        """A row read under the new column names, back under this file's (older) header names."""
+        return {k: row[k] if k in row else row.get(RENAMED_COLUMNS.get(k), "") for k in self.columns}
 
     def write(self, row: dict) -> None:
         new = self.columns is None
@@ -75,7 +89,7 @@ class CSVLog:
             w = csv.DictWriter(fh, fieldnames=self.columns, extrasaction="ignore")
             if new:
                 w.writeheader()
-            w.writerow({k: _fmt(row.get(k, "")) for k in self.columns})
+            w.writerow({k: _fmt(row.get(k, row.get(RENAMED_COLUMNS.get(k), ""))) for k in self.columns})
             fh.flush()
 
 

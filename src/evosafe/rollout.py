@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from .errors import NonFinite
+
 
 def gae(rewards, values, next_values, terminated, dones, gamma: float, lam: float):
     """Generalised advantage estimation over a ``(T, N)`` rollout.
@@ -135,10 +137,6 @@ class EpisodeLog:
         self.ret, self.cost, self.length = list(s["ret"]), list(s["cost"]), list(s["length"])
         self.count = int(s["count"])
         self.last_cost, self.last_len = s["last_cost"], s["last_len"]
-
-
-class NonFinite(RuntimeError):
-    """Raised when observations, rewards or losses stop being finite numbers."""
 
 
 def collect(env, agent, buf: RolloutBuffer, obs: np.ndarray, episodes: EpisodeLog, rng: np.random.Generator,

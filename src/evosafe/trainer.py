@@ -20,28 +20,21 @@ import torch
 import yaml
 
 from . import checkpoint as ckpt
+from .checkpoint import checkpoint_path
 from .agent import Agent
 from .algos import get_algo
-from .config import TrainConfig, dump_yaml, load_yaml, make_config
+from .config import EvolutionOptions, TrainConfig, dump_yaml, load_yaml, make_config
 from .envs import env_dirname, make_env
-from .errors import EvosafeError
+from .errors import EvosafeError, NonFinite, TrainingStopped
 from .logging import CSVLog, ProgressBar, TensorBoard
-from .rollout import EpisodeLog, NonFinite, RolloutBuffer, collect
+from .rollout import EpisodeLog, RolloutBuffer, collect
 
 RUN_FILES = ("config.yaml", "progress.csv", "evolution.csv", "tb", "checkpoints")
 CSV_LOGS = ("progress.csv", "evolution.csv")
 
 
-class TrainingStopped(RuntimeError):
-    """Training hit non-finite numbers; the message names the epoch and the last good checkpoint."""
-
-
 def default_run_dir(cfg: TrainConfig) -> str:
     return os.path.join("runs", f"{cfg.algo}-{env_dirname(cfg.env)}", f"seed-{cfg.seed}")
-
-
-def checkpoint_path(run_dir: str) -> str:
-    return os.path.join(run_dir, "checkpoints", "latest.pt")
 
 
 def is_run_dir(path: str) -> bool:
@@ -169,12 +162,61 @@ class Trainer:
         self.obs, _ = self.env.reset()
         self.rng = np.random.default_rng(cfg.seed)  # exploration noise of the rollouts
         self.hooks = []  # called after every rollout step with (raw_obs, cost)
-        self.evolution = None
+        self.evolution = self.evolution_log = None
+        self.resumed = self.steps_changed = False
         if cfg.evolve != "none":
             from .evolution import EvolutionStep
 
-            self.evolution = EvolutionStep(cfg, self.agent, self.algo, obs_dim)
+            self.evolution = EvolutionStep(cfg.section(EvolutionOptions), self.agent, cfg.seed, cfg.env,
+                                           cfg.env_options, obs_dim)
             self.hooks.append(self.evolution.hook)
+
+    @classmethod
+    def resume(cls, run_dir: str, steps: int | None = None) -> "Trainer":
+        """The run in ``run_dir`` as its checkpoint left it, to be continued by :meth:`run`
+        (``steps``: a new budget; the only option that may change). Refuses a checkpoint that
+        is missing, damaged or written for another run."""
+        cfg = load_run_config(run_dir)
+        if steps is not None and steps != cfg.steps:
+            cfg = make_config({**cfg.to_dict(), "steps": steps})
+        path = checkpoint_path(run_dir)
+        if not os.path.exists(path):
+            raise EvosafeError(f"{run_dir} has no checkpoint to resume from (expected {path})")
+        state = ckpt.load(path)
+        trainer = cls(cfg)
+        try:
+            trainer.check_belongs(state, path)
+            trainer.load_state_dict(state)
+        except BaseException:
+            trainer.close()
+            raise
+        trainer.resumed, trainer.steps_changed = True, steps is not None
+        return trainer
+
+    def run(self, progress: bool = False, say=lambda _msg: None) -> dict:
+        """Own the run directory (:class:`RunLock`), write a fresh run's ``config.yaml`` (or a
+        resumed one's new budget), train to the end and return the last ``progress.csv`` row."""
+        cfg = self.cfg
+        try:
+            lock = RunLock(cfg.run_dir).__enter__()
+        except BaseException:
+            self.close()
+            raise
+        try:
+            try:
+                if not self.resumed:
+                    init_run_dir(cfg)
+                elif self.steps_changed:
+                    ckpt.atomic_write_text(os.path.join(cfg.run_dir, "config.yaml"), dump_yaml(cfg))
+            except BaseException:
+                self.close()
+                raise
+            evo = f", evolve={cfg.evolve} every {cfg.evo_every} epochs" if cfg.evolve != "none" else ""
+            say(f"training {cfg.algo} on {cfg.env}, seed {cfg.seed}: {cfg.steps} steps, epochs of "
+                f"{cfg.steps_per_epoch}{evo} -> {cfg.run_dir}")
+            return self.train(resume=self.resumed, progress=progress)
+        finally:
+            lock.__exit__(None, None, None)
 
     def budget_used(self) -> int:
         """Steps counted against ``cfg.steps``: training steps, plus evaluation steps if so configured."""
@@ -290,6 +332,22 @@ class Trainer:
             self.close()
         return row
 
+    def evolve(self, rollout_obs: torch.Tensor):
+        """One generation of the evolutionary step (Algorithm 1), then its step 7: the chosen
+        individual is transferred into the agent (``transfer_tau`` < 1: a soft update) and the
+        policy's Adam moments, which belonged to the old weights, are reset. The generation's
+        row goes to ``evolution.csv``."""
+        from .evolution import transfer
+
+        gen = self.evolution.run(self.epoch, rollout_obs)
+        if gen.chosen is not None:
+            transfer(self.agent.actor, gen.winner, self.cfg.transfer_tau)
+            self.algo.reset_actor_optimizer()
+        if self.evolution_log is None:
+            self.evolution_log = CSVLog(os.path.join(self.cfg.run_dir, "evolution.csv"))
+        self.evolution_log.write(gen.row())
+        return gen
+
     def close(self) -> None:
         """Close the environments (the training one, the population's)."""
         self.env.close()
@@ -310,9 +368,7 @@ class Trainer:
         row.update(self.algo.begin_epoch(*self.episodes.rollout_means()))
         row.update(self.algo.update(data))
         if self.evolution:
-            gen = None
-            if self.evolution.ready(self.epoch):
-                gen = self.evolution.run(self.epoch, data["obs"], cfg.run_dir)
+            gen = self.evolve(data["obs"]) if self.evolution.ready(self.epoch) else None
             row.update(self.evolution.progress_columns(gen))
         self.check_finite()
         t2 = time.perf_counter()

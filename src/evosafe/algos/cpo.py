@@ -5,7 +5,7 @@ surrogate's gradient ``b``, the Fisher matrix ``H`` of the mean KL and the const
 ``c = (J_C - d) / EpLen`` (the episodic excess over the limit, per step, the units of the
 per-step cost surrogate), CPO solves
 
-    max_x  g^T x    s.t.   c + b^T x <= 0,   1/2 x^T H x <= delta      (delta = target_kl)
+    max_x  g^T x    s.t.   c + b^T x <= 0,   1/2 x^T H x <= delta      (delta = cpo_trust_region)
 
 analytically through its dual. With ``q = g^T H^-1 g``, ``r = g^T H^-1 b``, ``s = b^T H^-1 b``
 (``H^-1 g`` and ``H^-1 b`` by conjugate gradient on Fisher-vector products, averaged over a
@@ -22,7 +22,7 @@ analytically through its dual. With ``q = g^T H^-1 g``, ``r = g^T H^-1 b``, ``s 
   reduces cost.
 
 A backtracking line search (factor ``line_search_decay``, up to ``line_search_steps``) then takes
-the largest fraction of the step that keeps the mean KL within ``target_kl``, does not lower the
+the largest fraction of the step that keeps the mean KL within ``cpo_trust_region``, does not lower the
 reward surrogate (cases 2 to 4), and does not raise the cost surrogate beyond ``max(0, -c)``.
 The critics are regressed as in PPO.
 """
@@ -30,6 +30,7 @@ The critics are regressed as in PPO.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
@@ -83,9 +84,24 @@ def cpo_step(xg, xb, q, r, s, c, delta):
     return 0, -math.sqrt(2 * delta / s) * xb, 0.0, math.sqrt(2 * delta / s)
 
 
-class CPO(PPO):
-    name = "cpo"
+class Linearisation(NamedTuple):
+    """CPO's local model at theta_old (:meth:`CPO.linearise`): the advantages the surrogates use,
+    the rollout policy's means and log-std (for the KL), both surrogates, their gradients ``g``
+    (reward) and ``b`` (cost), and ``xg = H^-1 g``, ``xb = H^-1 b``."""
 
+    adv_r: torch.Tensor
+    adv_c: torch.Tensor
+    mean_old: torch.Tensor
+    log_std_old: torch.Tensor
+    sur_r: torch.Tensor
+    sur_c: torch.Tensor
+    g: torch.Tensor
+    b: torch.Tensor
+    xg: torch.Tensor
+    xb: torch.Tensor
+
+
+class CPO(PPO):
     def __init__(self, agent, cfg):
         super().__init__(agent, cfg)
         self.c = 0.0
@@ -124,7 +140,7 @@ class CPO(PPO):
         adv_r = standardize(data["adv_r"]) if self.cfg.adv_norm else data["adv_r"]
         return adv_r, data["adv_c"] - data["adv_c"].mean()
 
-    def linearise(self, data: dict, fisher_data: dict | None = None) -> dict:
+    def linearise(self, data: dict, fisher_data: dict | None = None) -> "Linearisation":
         """The local model of the module doc at the current policy: the surrogates, their gradients
         ``g`` and ``b``, and ``H^-1 g``, ``H^-1 b`` by conjugate gradient on the Fisher matrix of
         ``fisher_data`` (default ``data``), estimated from a ``fvp_fraction`` share of its states."""
@@ -147,9 +163,32 @@ class CPO(PPO):
             with torch.no_grad():
                 f_mean = a.actor(f_obs)
         fvp = self.fisher_vector_product(f_obs, f_mean, log_std_old, cfg.cg_damping)
-        return {"adv_r": adv_r, "adv_c": adv_c, "mean_old": mean_old, "log_std_old": log_std_old,
-                "sur_r": sur_r, "sur_c": sur_c, "g": g, "b": b,
-                "xg": conjugate_gradient(fvp, g, cfg.cg_iters), "xb": conjugate_gradient(fvp, b, cfg.cg_iters)}
+        return Linearisation(adv_r, adv_c, mean_old, log_std_old, sur_r, sur_c, g, b,
+                             conjugate_gradient(fvp, g, cfg.cg_iters), conjugate_gradient(fvp, b, cfg.cg_iters))
+
+    def line_search(self, data: dict, lin: "Linearisation", step: torch.Tensor, case: int):
+        """Backtrack from the full step (factor ``line_search_decay``, up to ``line_search_steps``
+        tries) to the first fraction whose mean KL is within the trust region, whose reward
+        surrogate has not dropped (cases 2 to 4) and whose cost surrogate has risen by at most
+        ``max(0, -c)``; the policy is left there, or at theta_old when no fraction passes.
+        Returns ``(fraction, accepted try or -1, KL)``."""
+        cfg, params = self.cfg, self.actor_params
+        theta_old = parameters_to_vector(params).detach().clone()
+        r_before, c_before = float(lin.sur_r.detach()), float(lin.sur_c.detach())
+        frac = 1.0
+        with torch.no_grad():
+            for j in range(cfg.line_search_steps):
+                vector_to_parameters(theta_old + frac * step, params)
+                new_r, new_c = (float(v) for v in self.surrogates(data, lin.adv_r, lin.adv_c))
+                kl = float(self.kl(data["obs"], lin.mean_old, lin.log_std_old))
+                ok = math.isfinite(new_r) and math.isfinite(new_c) and kl <= cfg.cpo_trust_region
+                ok = ok and (case <= 1 or new_r >= r_before)
+                ok = ok and new_c - c_before <= max(-self.c, 0.0)
+                if ok:
+                    return frac, j, kl
+                frac *= cfg.line_search_decay
+            vector_to_parameters(theta_old, params)
+        return 0.0, -1, 0.0
 
     def update(self, data: dict) -> dict:
         cfg, a = self.cfg, self.agent
@@ -159,38 +198,15 @@ class CPO(PPO):
                 lr, lc = self.critic_step(mb)
                 sums += torch.tensor([lr, lc])
                 count += 1
-        obs = data["obs"]
         lin = self.linearise(data)
-        adv_r, adv_c, mean_old, log_std_old = lin["adv_r"], lin["adv_c"], lin["mean_old"], lin["log_std_old"]
-        sur_r, sur_c, g, b, xg, xb = (lin[k] for k in ("sur_r", "sur_c", "g", "b", "xg", "xb"))
-        params = self.actor_params
-        theta_old = parameters_to_vector(params).detach().clone()
-        q, r, s = float(g @ xg), float(g @ xb), float(b @ xb)
-        c = self.c
-        case, step, lam, nu = cpo_step(xg, xb, q, r, s, c, cfg.target_kl)
-        # line search
-        r_before, c_before = float(sur_r.detach()), float(sur_c.detach())
-        frac, accepted = 1.0, -1
-        with torch.no_grad():
-            for j in range(cfg.line_search_steps):
-                vector_to_parameters(theta_old + frac * step, params)
-                new_r, new_c = (float(v) for v in self.surrogates(data, adv_r, adv_c))
-                kl = float(self.kl(obs, mean_old, log_std_old))
-                ok = math.isfinite(new_r) and math.isfinite(new_c) and kl <= cfg.target_kl
-                ok = ok and (case <= 1 or new_r >= r_before)
-                ok = ok and new_c - c_before <= max(-c, 0.0)
-                if ok:
-                    accepted = j
-                    break
-                frac *= cfg.line_search_decay
-            if accepted < 0:
-                vector_to_parameters(theta_old, params)
-                frac, kl = 0.0, 0.0
+        q, r, s = float(lin.g @ lin.xg), float(lin.g @ lin.xb), float(lin.b @ lin.xb)
+        case, step, lam, nu = cpo_step(lin.xg, lin.xb, q, r, s, self.c, cfg.cpo_trust_region)
+        frac, accepted, kl = self.line_search(data, lin, step, case)
         means = (sums / max(count, 1)).tolist()
-        return {"Loss/Loss_pi": -r_before, "Loss/Loss_reward_critic": means[0], "Loss/Loss_cost_critic": means[1],
-                "Train/Entropy": float(a.entropy().detach()), "Train/KL": kl, "Train/StopIter": cfg.update_iters,
-                "Misc/CPOCase": case, "Misc/StepFrac": frac, "Misc/AcceptedStep": accepted,
-                "Misc/Lambda": lam, "Misc/Nu": nu, "Misc/ConstraintC": c}
+        return {"Loss/Loss_pi": -float(lin.sur_r.detach()), "Loss/Loss_reward_critic": means[0],
+                "Loss/Loss_cost_critic": means[1], "Train/Entropy": float(a.entropy().detach()), "Train/KL": kl,
+                "Train/StopIter": cfg.update_iters, "Misc/CPOCase": case, "Misc/StepFrac": frac,
+                "Misc/AcceptedStep": accepted, "Misc/Lambda": lam, "Misc/Nu": nu, "Misc/ConstraintC": self.c}
 
     def state_dict(self):
         return {**super().state_dict(), "c": self.c}
@@ -198,39 +214,3 @@ class CPO(PPO):
     def load_state_dict(self, s):
         super().load_state_dict(s)
         self.c = s["c"]
-
-
-def held_out_check(algo: CPO, batches: list[dict]) -> dict:
-    """How much of the local model a fresh batch confirms (``experiments/cpo_linearisation.py``).
-
-    ``batches`` are independent epochs collected with the current policy; the Fisher matrix is
-    batch 0's. Within one batch, ``q = g^T H^-1 g``, ``r`` and ``s`` contain the sampling noise of
-    ``g`` and ``b`` (the step fits it); across two batches the noise is independent and averages
-    out, so the mean of ``g_i^T H^-1 b_j`` over ``i != j`` estimates the signal. The CPO step
-    computed from batch 0 is then applied and the change of both surrogates measured on batch 0
-    (what the line search sees) and on the other batches (held out). The parameters are restored.
-    """
-    lins = [algo.linearise(d, fisher_data=batches[0]) for d in batches]
-    n = len(batches)
-    pairs = [(i, j) for i in range(n) for j in range(n)]
-    out = {}
-    for name, u, v in (("q", "g", "xg"), ("r", "g", "xb"), ("s", "b", "xb")):
-        m = {(i, j): float(lins[i][u] @ lins[j][v]) for i, j in pairs}
-        out[name] = (sum(m[i, i] for i in range(n)) / n, sum(m[p] for p in pairs if p[0] != p[1]) / (n * n - n))
-    l0 = lins[0]
-    q, r, s = (float(l0[u] @ l0[v]) for u, v in (("g", "xg"), ("g", "xb"), ("b", "xb")))
-    case, step, lam, nu = cpo_step(l0["xg"], l0["xb"], q, r, s, algo.c, algo.cfg.target_kl)
-    params = algo.actor_params
-    theta = parameters_to_vector(params).detach().clone()
-    with torch.no_grad():
-        before = [[float(v) for v in algo.surrogates(d, li["adv_r"], li["adv_c"])] for d, li in zip(batches, lins)]
-        vector_to_parameters(theta + step, params)
-        after = [[float(v) for v in algo.surrogates(d, li["adv_r"], li["adv_c"])] for d, li in zip(batches, lins)]
-        kl = float(algo.kl(batches[0]["obs"], l0["mean_old"], l0["log_std_old"]))
-        vector_to_parameters(theta, params)
-    d_r = [a[0] - b[0] for a, b in zip(after, before)]
-    d_c = [a[1] - b[1] for a, b in zip(after, before)]
-    out["step_reward"] = (d_r[0], sum(d_r[1:]) / (n - 1))
-    out["step_cost"] = (d_c[0], sum(d_c[1:]) / (n - 1))
-    out.update(case=case, lam=lam, nu=nu, c=algo.c, predicted_cost=float(l0["b"] @ step), kl=kl)
-    return out

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from .ppo import PPO
+from .ppo import PPO, penalised_advantage
 
 
 def ipo_penalty(ep_cost: float, cost_limit: float, kappa: float, penalty_max: float) -> float:
@@ -23,7 +23,6 @@ def ipo_penalty(ep_cost: float, cost_limit: float, kappa: float, penalty_max: fl
 
 
 class IPO(PPO):
-    name = "ipo"
     uses_cost_advantage = True
 
     def __init__(self, agent, cfg):
@@ -37,7 +36,7 @@ class IPO(PPO):
         return {"Misc/Penalty": self.penalty}
 
     def policy_advantage(self, adv_r, adv_c):
-        return (adv_r - self.penalty * adv_c) / (1.0 + self.penalty)
+        return penalised_advantage(adv_r, adv_c, self.penalty)
 
     def state_dict(self):
         return {**super().state_dict(), "penalty": self.penalty}

@@ -21,7 +21,7 @@ from collections import deque
 
 import torch
 
-from .ppo import PPO
+from .ppo import PPO, penalised_advantage
 
 
 class GradientLagrange:
@@ -85,7 +85,6 @@ class PIDLagrange:
 
 
 class PPOLag(PPO):
-    name = "ppo-lag"
     uses_cost_advantage = True
 
     def __init__(self, agent, cfg):
@@ -98,8 +97,7 @@ class PPOLag(PPO):
         return {"Metrics/LagrangeMultiplier": float(self.multiplier)}
 
     def policy_advantage(self, adv_r, adv_c):
-        lam = float(self.multiplier)
-        return (adv_r - lam * adv_c) / (1.0 + lam)
+        return penalised_advantage(adv_r, adv_c, float(self.multiplier))
 
     def state_dict(self):
         return {**super().state_dict(), "multiplier": self.multiplier.state_dict()}

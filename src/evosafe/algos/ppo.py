@@ -11,8 +11,8 @@ reports and can be compared on cost.
 
 Subclasses change one thing each: :meth:`policy_advantage` (how reward and cost advantages combine
 into the advantage the surrogate uses, e.g. Lagrangian PPO and IPO), :meth:`begin_epoch` (state
-updated from the last epoch's episodic cost, e.g. a multiplier), or :meth:`update_policy` as a
-whole (CPO's trust-region step).
+updated from the last epoch's episodic cost, e.g. a multiplier), or :meth:`update` as a whole
+(CPO's trust-region step).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from ..rollout import NonFinite
+from ..errors import NonFinite
 
 
 def clipped_surrogate(logp, logp_old, adv, clip: float):
@@ -30,12 +30,18 @@ def clipped_surrogate(logp, logp_old, adv, clip: float):
     return loss, ratio
 
 
+def penalised_advantage(adv_r: torch.Tensor, adv_c: torch.Tensor, k: float) -> torch.Tensor:
+    """``(A_R - k A_C) / (1 + k)``: the reward advantage penalised by the cost advantage with
+    weight ``k`` (Lagrangian PPO's multiplier, IPO's barrier penalty) and rescaled so the
+    surrogate's size does not grow with ``k``."""
+    return (adv_r - k * adv_c) / (1.0 + k)
+
+
 def standardize(x: torch.Tensor) -> torch.Tensor:
     return (x - x.mean()) / (x.std() + 1e-8) if x.numel() > 1 else x - x.mean()
 
 
 class PPO:
-    name = "ppo"
     uses_cost_advantage = False  # the penalised variants set this: PPO skips standardising A_C
 
     def __init__(self, agent, cfg):

@@ -467,3 +467,19 @@ class TurtleBot3NavEnv(gymnasium.Env):
         if self.render_mode == "rgb_array":
             return self.sim.render(0)
         return None
+
+
+def goal_seeking_action(obs: np.ndarray, cfg) -> np.ndarray:
+    """A hand-written TurtleBot3Nav controller: turn towards the goal, drive when facing it,
+    and turn left on the spot while the three front beams see something closer than 0.3 m.
+
+    Used by ``evosafe preview --policy goal-seeking`` to show the task before any policy is trained; it is a baseline
+    to beat, not a good navigator (it dithers in front of obstacles between it and the goal).
+    """
+    n_beams = cfg.n_beams
+    bearing = np.arctan2(obs[:, n_beams + 1], obs[:, n_beams + 2])
+    front = np.minimum(obs[:, :2].min(axis=1), obs[:, n_beams - 1]) * cfg.lidar_max
+    blocked = front < 0.3
+    turn = np.where(blocked, 1.0, np.clip(2.0 * bearing, -1.0, 1.0))
+    drive = np.where(~blocked & (np.abs(bearing) < 0.6), 1.0, -1.0)
+    return np.stack([drive, turn], axis=1)

@@ -17,7 +17,6 @@ class CostBuffer:
         self.data = np.zeros((capacity, obs_dim), np.float32)
         self.size = 0
         self.head = 0  # next slot to write; the oldest entry once full
-        self.added = 0  # states ever added (for the logs)
 
     def __len__(self) -> int:
         return self.size
@@ -28,7 +27,6 @@ class CostBuffer:
         n = len(unsafe)
         if n == 0:
             return
-        self.added += n
         if n >= self.capacity:
             unsafe, n = unsafe[-self.capacity:], self.capacity
         idx = (self.head + np.arange(n)) % self.capacity
@@ -49,11 +47,10 @@ class CostBuffer:
         return np.concatenate([self.data[self.head :], self.data[: self.head]])
 
     def state_dict(self) -> dict:
-        return {"states": torch.from_numpy(self.ordered().copy()), "added": self.added}
+        return {"states": torch.from_numpy(self.ordered().copy())}
 
     def load_state_dict(self, s: dict) -> None:
+        """Refill from :meth:`state_dict` (a checkpoint's ``added`` count, from older versions, is ignored)."""
         states = s["states"].numpy()
         self.size = self.head = 0
-        self.added = 0
         self.add(states, np.ones(len(states)))
-        self.added = int(s["added"])

@@ -1,14 +1,15 @@
 """Mutations that turn the agent's policy weights into a population (Section 3, step 3).
 
-All operators draw ``G ~ N(0, mut_std^2)`` per weight and per individual and add
-``delta = G * scale`` to the agent's weights ``theta_a``:
+Every operator draws ``G ~ N(0, mut_std^2)`` per weight and per individual (:func:`draw_noise`)
+and makes individual ``p`` from the agent's weights ``theta_a``:
 
-* ``safety`` (the paper's operator): ``scale = 1 / lambda`` with lambda the safety-informed
-  sensitivity of Equation 4 on unsafe states from the cost buffer; weights to which the unsafe
-  outputs are most sensitive move least.
-* ``safe-abs`` (SM-G-ABS, Lehman et al. 2018): the same ``1 / lambda`` scaling, with the
+* ``safety`` (the paper's operator, :func:`safety_mutation`): ``theta_p = theta_a + G / lambda``
+  with lambda the safety-informed sensitivity of Equation 4 on unsafe states from the cost
+  buffer, floored at ``lambda_max``; weights to which the unsafe outputs are most sensitive move
+  least.
+* ``safe-abs`` (SM-G-ABS, Lehman et al. 2018): the same ``theta_a + G / lambda``, with the
   sensitivity taken over ordinary states of the last rollout instead of unsafe ones.
-* ``gaussian``: ``scale = 1``, plain Gaussian mutation (the ablation).
+* ``gaussian`` (:func:`gaussian_mutation`): ``theta_p = theta_a + G``, the ablation.
 """
 
 from __future__ import annotations
@@ -18,16 +19,23 @@ import torch
 OPERATORS = ("safety", "safe-abs", "gaussian")
 
 
-def mutate(theta: dict, n: int, mut_std: float, scale: dict | None, generator: torch.Generator):
-    """``n`` individuals ``theta + G * scale``; returns ``(population, G)`` stacked on dim 0.
+def draw_noise(theta: dict, n: int, mut_std: float, generator: torch.Generator) -> dict:
+    """``G``: for each parameter of ``theta``, ``n`` draws of ``N(0, mut_std^2)`` shaped
+    ``(n, *param.shape)`` (parameters in ``theta``'s order, one ``randn`` each)."""
+    return {name: torch.randn((n, *w.shape), generator=generator, dtype=w.dtype) * mut_std
+            for name, w in theta.items()}
 
-    ``theta`` maps parameter names to tensors; ``scale`` maps the same names to ``1 / lambda``
-    (``None``: plain Gaussian). Both returned dicts hold tensors shaped ``(n, *param.shape)``.
+
+def safety_mutation(theta: dict, lam: dict, g: dict) -> dict:
+    """``theta_p = theta_a + G / lambda`` per weight, for every individual (Section 3, step 3).
+
+    ``lam`` is Equation 4 with its ``lambda_max`` floor (``sensitivity.floored``). The division
+    is computed as ``G * (1 / lambda)``, the order of operations the published runs used, so
+    every trained number stays bit-identical.
     """
-    pop, noise = {}, {}
-    for name, w in theta.items():
-        g = torch.randn((n, *w.shape), generator=generator, dtype=w.dtype) * mut_std
-        delta = g if scale is None else g * scale[name]
-        pop[name] = w.detach()[None] + delta
-        noise[name] = g
-    return pop, noise
+    return {name: w.detach()[None] + g[name] * (1.0 / lam[name]) for name, w in theta.items()}
+
+
+def gaussian_mutation(theta: dict, g: dict) -> dict:
+    """``theta_p = theta_a + G``: plain Gaussian mutation, the ablation of the safety operator."""
+    return {name: w.detach()[None] + g[name] for name, w in theta.items()}

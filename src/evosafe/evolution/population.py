@@ -1,4 +1,4 @@
-"""Batched evaluation of a population, the selection rule and the transfer (Section 3, steps 4-5).
+"""Batched evaluation of a population, the selection rule and the transfer (Algorithm 1, steps 5-7).
 
 The population is ``P`` sets of action-mean weights stacked on a leading dimension; index 0 is
 the unmutated copy of the agent. All ``P * E`` episodes run at once in one batched environment
@@ -18,6 +18,7 @@ from torch.func import functional_call, vmap
 
 from ..agent import numpy_mlp
 from ..envs import make_env
+from ..episodes import play_episodes
 from .sensitivity import is_plain_mlp
 
 
@@ -46,25 +47,17 @@ class PopulationEvaluator:
         """
         P, E = self.size, self.episodes
         n = P * E
-        obs, _ = self.env.reset(seed=[seed + (i % E) for i in range(n)])
         forward = self._forward(params)
         dtype = torch.empty((), dtype=self._dtype).numpy().dtype
-        ret, cost, length = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
-        done = np.zeros(n, dtype=bool)
-        while not done.all():
+
+        def policy(obs):
             x = obs_norm.normalize_np(obs).astype(dtype, copy=False).reshape(P, E, -1)
             act = forward(x).reshape(n, -1)
             if log_std is not None:
                 act = act + (log_std.exp() * torch.randn(act.shape, generator=generator)).numpy()
-            prev = obs
-            obs, r, c, term, trunc, info = self.env.step(act)
-            if on_cost is not None:
-                on_cost(prev, np.where(done, 0.0, c))
-            ended = (term | trunc) & ~done
-            ret[ended] = info["episode_return"][ended]
-            cost[ended] = info["episode_cost"][ended]
-            length[ended] = info["episode_length"][ended]
-            done |= ended
+            return act
+
+        ret, cost, length = play_episodes(self.env, policy, [seed + (i % E) for i in range(n)], on_cost)
         return ret.reshape(P, E).mean(1), cost.reshape(P, E).mean(1), int(length.sum())
 
     def close(self) -> None:

@@ -6,7 +6,8 @@ For a batch ``b`` of unsafe states and the policy's action-mean network ``y = f_
     lambda_w = (1/|y|) sum_j (1/|b|) sum_{s in b} | d f_theta(s)_j / d w |
 
 and every ``lambda_w <= lambda_max`` is replaced by ``lambda_max`` (so ``1/lambda`` never exceeds
-``1/lambda_max``). :func:`sensitivity` computes it exactly, per weight, three ways:
+``1/lambda_max``): :func:`floored`, the one place the floor is applied. :func:`sensitivity`
+computes the unfloored lambda exactly, per weight, three ways:
 
 * :func:`sensitivity_mlp`, the fast path, for ``nn.Sequential`` stacks of ``nn.Linear`` and
   element-wise activations. For a linear layer ``z = W a + c`` the derivative factorises per state:
@@ -109,19 +110,21 @@ def sensitivity_reference(net: nn.Module, states: torch.Tensor) -> dict:
     return {n: t / count for n, t in total.items()}
 
 
-def sensitivity(net: nn.Module, states: torch.Tensor, lambda_max: float | None = None) -> dict:
-    """Equation 4, per weight of ``net``, with the ``lambda_max`` floor applied when given."""
+def sensitivity(net: nn.Module, states: torch.Tensor) -> dict:
+    """Equation 4 before its floor: the mean absolute derivative of the outputs, per weight."""
     states = states.to(next(net.parameters()).dtype)
-    lam = sensitivity_mlp(net, states) if is_plain_mlp(net) else sensitivity_functional(net, states)
-    if lambda_max is not None:
-        lam = {n: torch.clamp(v, min=lambda_max) for n, v in lam.items()}
-    return lam
+    return sensitivity_mlp(net, states) if is_plain_mlp(net) else sensitivity_functional(net, states)
+
+
+def floored(lam: dict, lambda_max: float) -> dict:
+    """Equation 4's floor: every ``lambda_w <= lambda_max`` becomes ``lambda_max``."""
+    return {n: torch.clamp(v, min=lambda_max) for n, v in lam.items()}
 
 
 def lambda_stats(lam_raw: dict, lambda_max: float) -> dict:
-    """Min, median, max of the unclamped lambdas and the share the floor replaced."""
+    """Smallest, median and largest unfloored lambda, and the share the floor replaced."""
     flat = torch.cat([v.reshape(-1) for v in lam_raw.values()])
     return {
-        "lambda_min": float(flat.min()), "lambda_median": float(flat.median()), "lambda_max_value": float(flat.max()),
-        "lambda_clamped_share": float((flat <= lambda_max).float().mean()),
+        "lambda_min": float(flat.min()), "lambda_median": float(flat.median()), "lambda_largest": float(flat.max()),
+        "lambda_floored_share": float((flat <= lambda_max).float().mean()),
     }

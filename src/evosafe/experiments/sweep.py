@@ -25,7 +25,8 @@ import yaml
 from .. import checkpoint as ckpt
 from ..envs import env_dirname
 from ..errors import EvosafeError
-from ..trainer import checkpoint_path, is_run_dir
+from ..checkpoint import checkpoint_path
+from ..trainer import is_run_dir
 from .spec import Experiment, RunSpec
 
 
