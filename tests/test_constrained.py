@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from evosafe.agent import Agent
-from evosafe.algos.cpo import CPO, conjugate_gradient, cpo_step
+from evosafe.algos.cpo import CPO, conjugate_gradient, cpo_step, omnisafe_cpo_step
 from evosafe.experiments.diagnostics import held_out_check
 from evosafe.algos.ipo import ipo_penalty
 from evosafe.algos.lagrangian import GradientLagrange, PIDLagrange
@@ -95,6 +95,66 @@ def test_cpo_cases_on_hand_made_values():
     case, step, lam, nu = run(e1, torch.tensor([-0.6, 0.8]), -0.05)
     assert case == 2 and nu == 0.0
     check(case, step, 2, [math.sqrt(0.02), 0.0])
+
+
+def test_omnisafe_cpo_step_on_hand_made_values():
+    # the same H = I problems; OmniSafe 0.5.0's step agrees with the closed form where r = g.b = 0
+    # and where the case needs no dual (0, 3, 4), and differs where r != 0 in cases 1 and 2
+    e1, e2 = torch.tensor([1.0, 0.0]), torch.tensor([0.0, 1.0])
+
+    def both(g, b, c):
+        q, r, s = float(g @ g), float(g @ b), float(b @ b)
+        return cpo_step(g, b, q, r, s, c, DELTA), omnisafe_cpo_step(g, b, q, r, s, c, DELTA, float(b @ b))
+
+    for b, c, want_case in ((torch.zeros(2), -1.0, 4), (e2, -1.0, 3), (e2, 1.0, 0), (e2, 0.05, 1)):
+        ours, theirs = both(e1, b, c)
+        assert theirs[0] == ours[0] == want_case
+        assert np.allclose(theirs[1].numpy(), ours[1].numpy(), atol=1e-6)
+    # case 2, b = (0.6, 0.8), c = -0.05 (r = 0.6): A = 0.64, B = 0.0175; the ranges split at
+    # r / c = -12, so lambda_a = sqrt(A / B) = 6.05 is clamped into [0, -12] (torch.clamp gives the
+    # upper end, -12), lambda_b = sqrt(1 / 0.02) = 7.07 stays; f_a(-12) = 0.1617 > f_b = -0.1414
+    # picks lambda = -12 and nu = (12 * 0.05 - 0.6)_+ = 0: the step -g / 12 points against g
+    ours, theirs = both(e1, torch.tensor([0.6, 0.8]), -0.05)
+    assert theirs[0] == 2 and theirs[2] == pytest.approx(-12.0, rel=1e-6) and theirs[3] == pytest.approx(0.0, abs=1e-6)
+    check(theirs[0], theirs[1], 2, [-1 / 12, 0.0])
+    check(ours[0], ours[1], 2, [0.13580, -0.03937])  # the closed form: on the boundary and the constraint
+    # case 2, b = (-0.6, 0.8) (r = -0.6): the split is at 12, lambda = 6.05 (f_a = -0.1358 > f_b(12) =
+    # -0.1617), nu = 0.6 - 6.05 * 0.05 = 0.298, step (g - nu b) / lambda = (0.1949, -0.0394): a KL of
+    # 0.0198, twice the trust region; the closed form's constraint is inactive here, its step g / 7.07
+    ours, theirs = both(e1, torch.tensor([-0.6, 0.8]), -0.05)
+    check(theirs[0], theirs[1], 2, [0.19490, -0.03937])
+    assert theirs[2] == pytest.approx(math.sqrt(0.64 / 0.0175), rel=1e-5) and theirs[3] == pytest.approx(0.29763, rel=1e-4)
+    check(ours[0], ours[1], 2, [math.sqrt(0.02), 0.0])
+
+
+def test_cpo_constraint_units_and_kl_variants():
+    agent = Agent(3, 2, make_config({}))
+    per_step = CPO(agent, make_config({"algo": "cpo"}))
+    episodic = CPO(agent, make_config({"algo": "cpo", "cpo_constraint": "episodic"}))
+    per_step.begin_epoch(45.0, 1000.0)
+    episodic.begin_epoch(45.0, 1000.0)
+    assert per_step.c == pytest.approx(0.02) and episodic.c == pytest.approx(20.0)  # (45 - 25) / 1000 and 45 - 25
+    # KL of N(0, 1) -> N(mu, 1) per dimension is mu^2 / 2; with the action mean moved by (0.1, 0.3)
+    # the sum over the 2 dimensions is 0.05, the mean over them 0.025
+    obs = torch.zeros(4, 3)
+    with torch.no_grad():
+        agent.log_std.zero_()
+        mean_old = agent.actor(obs) - torch.tensor([0.1, 0.3])
+    mean_kl = CPO(agent, make_config({"algo": "cpo", "cpo_kl": "mean"}))
+    assert float(per_step.kl(obs, mean_old, torch.zeros(2)).detach()) == pytest.approx(0.05, rel=1e-5)
+    assert float(mean_kl.kl(obs, mean_old, torch.zeros(2)).detach()) == pytest.approx(0.025, rel=1e-5)
+
+
+def test_cpo_with_omnisafe_s_choices_runs_in_episodic_units(tmp_path):
+    rows = short_run(tmp_path, "cpo", "TurtleBot3Nav-v0", cost_limit=1.0, cpo_constraint="episodic", cpo_kl="mean",
+                     cpo_solver="omnisafe")
+    # every 64-step rollout ends the 4 episodes it began: c of epoch k is that epoch's mean episode
+    # cost minus the limit, (k + 1) EpCost_k - k EpCost_(k-1) - 1, in episodic units
+    ep = [float(r["Metrics/EpCost"]) for r in rows]
+    seen = [ep[0]] + [(k + 1) * ep[k] - k * ep[k - 1] for k in range(1, len(ep))]
+    assert [float(r["Misc/ConstraintC"]) for r in rows] == pytest.approx([j - 1.0 for j in seen], rel=1e-4, abs=1e-4)
+    for r in rows:
+        assert float(r["Train/KL"]) <= 0.01 + 1e-9
 
 
 def test_gradient_multiplier_rises_above_the_limit_and_falls_to_zero_below():

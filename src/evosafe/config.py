@@ -153,6 +153,15 @@ class CPOOptions:
     """CPO's trust-region step (Achiam et al. 2017)."""
     cpo_trust_region: float = option(0.01, "cpo: trust-region size delta, the largest mean KL of a step "
                                      "(OmniSafe's CPO.yaml: 0.01)", above=0)
+    cpo_constraint: str = option("per-step", "cpo: the constraint value c, per-step (J_C - d) / EpLen, Achiam et al.'s "
+                                 "units for the per-step cost surrogate, or episodic J_C - d with the same "
+                                 "unscaled cost gradient, OmniSafe 0.5.0's", choices=("per-step", "episodic"))
+    cpo_kl: str = option("sum", "cpo: the trust region's KL of the diagonal Gaussian, summed over action dimensions "
+                         "(the policies' KL) or averaged over them (OmniSafe 0.5.0's; twice the region on a 2-D "
+                         "action)", choices=("sum", "mean"))
+    cpo_solver: str = option("closed-form", "cpo: the step from the dual, closed-form (Achiam et al.'s solution) or "
+                             "omnisafe (OmniSafe 0.5.0's _step_direction, whose nu and lambda take r with the "
+                             "opposite sign)", choices=("closed-form", "omnisafe"))
     cg_iters: int = option(15, "cpo: conjugate-gradient iterations", at_least=1)
     cg_damping: float = option(0.1, "cpo: damping added to the Fisher-vector product", at_least=0)
     fvp_fraction: float = option(0.2, "cpo: share of the epoch's states the Fisher-vector products average over "

@@ -84,6 +84,45 @@ def cpo_step(xg, xb, q, r, s, c, delta):
     return 0, -math.sqrt(2 * delta / s) * xb, 0.0, math.sqrt(2 * delta / s)
 
 
+def omnisafe_cpo_step(xg, xb, q, r, s, c, delta, bb):
+    """OmniSafe 0.5.0's CPO step (``cpo.py``: ``_determine_case`` and ``_step_direction``), with
+    its small constants, for ``--cpo-solver omnisafe``; ``bb = b^T b``.
+
+    It differs from :func:`cpo_step`, the closed-form solution of the dual, in three places
+    that all take ``r`` with the opposite sign (the formulas of Achiam et al.'s appendix, written
+    for minimising the loss, applied to the ascent gradient ``g``): ``nu = (lambda c - r)_+ / s``
+    instead of ``(lambda c + r)_+ / s``, the lambda ranges split at ``r / c`` instead of ``-r / c``,
+    and the dual's term ``- r c / s``. Where ``r`` is far from 0 the two steps differ (in the
+    tests' hand-made case 2 OmniSafe's lambda is negative and its step points against ``g``).
+    Case 4 tests ``b^T b`` rather than ``b^T H^-1 b``."""
+    eps = 1e-8
+    if bb <= 1e-6 and c < 0:
+        case = 4
+    else:
+        A = q - r * r / (s + eps)
+        B = 2 * delta - c * c / (s + eps)
+        case = 3 if c < 0 and B < 0 else 2 if c < 0 else 1 if B >= 0 else 0
+    if case in (3, 4):
+        alpha = math.sqrt(2 * delta / (q + eps))
+        return case, alpha * xg, 1 / (alpha + eps), 0.0
+    if case == 0:
+        nu = math.sqrt(2 * delta / (s + eps))
+        return 0, -nu * xb, 0.0, nu
+    lam_a = math.sqrt(A / B) if B > 0 else math.inf
+    lam_b = math.sqrt(q / (2 * delta))
+    edge = r / (c + eps)
+    project = lambda v, lo, hi: min(max(v, lo), hi)  # noqa: E731 - torch.clamp's rule: hi wins when lo > hi
+    if c < 0:
+        lam_a, lam_b = project(lam_a, 0.0, edge), project(lam_b, edge, math.inf)
+    else:
+        lam_a, lam_b = project(lam_a, edge, math.inf), project(lam_b, 0.0, edge)
+    f_a = -0.5 * (A / (lam_a + eps) + B * lam_a) - r * c / (s + eps)
+    f_b = -0.5 * (q / (lam_b + eps) + 2 * delta * lam_b)
+    lam = lam_a if f_a >= f_b else lam_b
+    nu = max(lam * c - r, 0.0) / (s + eps)
+    return case, (xg - nu * xb) / (lam + eps), lam, nu
+
+
 class Linearisation(NamedTuple):
     """CPO's local model at theta_old (:meth:`CPO.linearise`): the advantages the surrogates use,
     the rollout policy's means and log-std (for the KL), both surrogates, their gradients ``g``
@@ -107,17 +146,22 @@ class CPO(PPO):
         self.c = 0.0
 
     def begin_epoch(self, ep_cost: float, ep_len: float) -> dict:
+        """The constraint value c from the latest episodes: ``(J_C - d) / EpLen`` (per-step, the
+        units of the per-step cost surrogate; Achiam et al.) or ``J_C - d`` (episodic, OmniSafe)."""
         if not math.isnan(ep_cost):
-            self.c = (ep_cost - self.cfg.cost_limit) / max(ep_len, 1.0)
+            excess = ep_cost - self.cfg.cost_limit
+            self.c = excess / max(ep_len, 1.0) if self.cfg.cpo_constraint == "per-step" else excess
         return {}
 
     def kl(self, obs, mean_old, log_std_old):
-        """Mean KL(pi_old || pi) of the diagonal Gaussians, in closed form."""
+        """KL(pi_old || pi) of the diagonal Gaussians in closed form, averaged over states and
+        summed over action dimensions (the policies' KL; ``--cpo-kl mean``: averaged over them
+        too, as OmniSafe's ``kl_divergence(...).mean()``)."""
         a = self.agent
         mean, log_std = a.actor(obs), a.log_std
         var_old, var = torch.exp(2 * log_std_old), torch.exp(2 * log_std)
         kl = log_std - log_std_old + (var_old + (mean_old - mean) ** 2) / (2 * var) - 0.5
-        return kl.sum(-1).mean()
+        return kl.sum(-1).mean() if self.cfg.cpo_kl == "sum" else kl.mean()
 
     def fisher_vector_product(self, obs, mean_old, log_std_old, damping):
         params = self.actor_params
@@ -200,7 +244,11 @@ class CPO(PPO):
                 count += 1
         lin = self.linearise(data)
         q, r, s = float(lin.g @ lin.xg), float(lin.g @ lin.xb), float(lin.b @ lin.xb)
-        case, step, lam, nu = cpo_step(lin.xg, lin.xb, q, r, s, self.c, cfg.cpo_trust_region)
+        if cfg.cpo_solver == "closed-form":
+            case, step, lam, nu = cpo_step(lin.xg, lin.xb, q, r, s, self.c, cfg.cpo_trust_region)
+        else:
+            bb = float(lin.b @ lin.b)
+            case, step, lam, nu = omnisafe_cpo_step(lin.xg, lin.xb, q, r, s, self.c, cfg.cpo_trust_region, bb)
         frac, accepted, kl = self.line_search(data, lin, step, case)
         means = (sums / max(count, 1)).tolist()
         return {"Loss/Loss_pi": -float(lin.sur_r.detach()), "Loss/Loss_reward_critic": means[0],
