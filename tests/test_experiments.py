@@ -246,3 +246,27 @@ def test_cost_tail_script(tmp_path):
     assert set(rows) == {"ppo", "ppo-lag"}
     bad = subprocess.run([sys.executable, script, str(out), "--algos", "cpo"], capture_output=True, text=True, check=False)
     assert bad.returncode == 2 and "no runs of cpo" in bad.stderr
+
+
+def test_peer_table_reads_omnisafe_and_evosafe_progress_files(tmp_path):
+    import importlib.util
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("peer_table", os.path.join(root, "experiments", "peer_table.py"))
+    peer = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(peer)
+    omni = tmp_path / "omni" / "CPO-{TurtleBot3Nav-v0}" / "seed-000-2026"
+    omni.mkdir(parents=True)
+    # an OmniSafe-like file: extra text-free columns, a first epoch without finished episodes
+    rows = ["Metrics/EpRet,Metrics/EpCost,Metrics/EpLen,TotalEnvSteps,Misc/OptimCase",
+            "nan,nan,nan,16384,1"] + [f"{20 + e},{40 - 2 * e},1000,{16384 * (e + 2)},2" for e in range(12)]
+    (omni / "progress.csv").write_text("\n".join(rows) + "\n")
+    ours = tmp_path / "ours" / "seed-0"
+    ours.mkdir(parents=True)
+    (ours / "progress.csv").write_text("Train/Epoch,Metrics/EpRet,Metrics/EpCost,TotalEnvSteps\n0,1.0,30.0,8192\n"
+                                       "1,3.0,20.0,16384\n")
+    out = peer.table([("omni", [str(tmp_path / "omni")]), ("ours", [str(ours)])], last_k=10, limit=25.0)
+    lines = out.splitlines()
+    # omni: the last 10 epochs are e = 2..11: return 20 + 6.5 = 26.5, cost 40 - 13 = 27
+    assert lines[2] == "| omni | 1 | 26.50 / 27.0 | 26.50 | 27.0 [27.0, 27.0] | 0/1 | 212,992 |"
+    assert lines[3] == "| ours | 1 | 2.00 / 25.0 | 2.00 | 25.0 [25.0, 25.0] | 1/1 | 16,384 |"
