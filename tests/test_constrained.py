@@ -233,6 +233,13 @@ def test_pid_option_runs(tmp_path):
     assert [float(r["Metrics/LagrangeMultiplier"]) for r in rows] == pytest.approx(want, rel=1e-5)
 
 
+def test_the_windowed_cost_estimate_feeds_the_multiplier_the_logged_running_mean(tmp_path):
+    rows = short_run(tmp_path, "ppo-lag", "TurtleBot3Nav-v0", cost_limit=1.0, constraint_estimate="window")
+    lag = GradientLagrange(make_config({"algo": "ppo-lag", "cost_limit": 1.0}))
+    want = [lag.update(float(r["Metrics/EpCost"])) for r in rows]  # Metrics/EpCost: the last 100 episodes
+    assert [float(r["Metrics/LagrangeMultiplier"]) for r in rows] == pytest.approx(want, rel=1e-5)
+
+
 def noise_batch(agent, n, gen):
     """A batch whose advantages are independent of the actions: every gradient is pure sampling noise."""
     obs = torch.randn(n, 3, generator=gen)

@@ -136,6 +136,10 @@ class NetworkOptions:
 class ConstraintOptions:
     """The cost limit and Lagrangian PPO's multiplier (PPO only reports the cost)."""
     cost_limit: float = option(25.0, "episodic cost limit d", at_least=0)
+    constraint_estimate: str = option("rollout", "the J_C (and EpLen) the constrained algorithms use: the mean of the "
+                                      "episodes that ended in the latest rollout that ended any (rollout), or of the "
+                                      "last log_window finished episodes, Metrics/EpCost (window: OmniSafe's logger "
+                                      "window)", choices=("rollout", "window"))
     lagrangian_init: float = option(0.001, "ppo-lag: initial Lagrange multiplier", at_least=0)
     lambda_lr: float = option(0.035, "ppo-lag: learning rate of the multiplier (Adam)", at_least=0)
     lagrangian_method: str = option("gradient", "ppo-lag: multiplier update, gradient or pid (Stooke et al. 2020)",

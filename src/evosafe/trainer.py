@@ -365,7 +365,10 @@ class Trainer:
         data = self.buf.finish(cfg)
         metrics = self.episodes.means()
         row = {"Train/Epoch": self.epoch, "TotalEnvSteps": self.total_steps, **metrics}
-        row.update(self.algo.begin_epoch(*self.episodes.rollout_means()))
+        estimate = self.episodes.rollout_means()
+        if cfg.constraint_estimate == "window":
+            estimate = (metrics["Metrics/EpCost"], metrics["Metrics/EpLen"])
+        row.update(self.algo.begin_epoch(*estimate))
         row.update(self.algo.update(data))
         if self.evolution:
             gen = self.evolve(data["obs"]) if self.evolution.ready(self.epoch) else None
