@@ -240,6 +240,33 @@ def test_the_windowed_cost_estimate_feeds_the_multiplier_the_logged_running_mean
     assert [float(r["Metrics/LagrangeMultiplier"]) for r in rows] == pytest.approx(want, rel=1e-5)
 
 
+@pytest.mark.parametrize("scope", ["minibatch", "epoch"])
+def test_advantage_normalisation_scope(scope):
+    cfg = make_config({"algo": "ppo-lag", "adv_norm_scope": scope, "batch_size": 50, "update_iters": 1,
+                       "steps_per_epoch": 200, "num_envs": 1, "kl_early_stop": False})
+    agent = Agent(3, 2, cfg)
+    gen = torch.Generator().manual_seed(0)
+    data = noise_batch(agent, 200, gen)
+    data["adv_r"], data["adv_c"] = 3 + 2 * data["adv_r"], 5 + 4 * data["adv_c"]
+    data.update(ret_r=torch.zeros(200), ret_c=torch.zeros(200))
+    algo = __import__("evosafe.algos.lagrangian", fromlist=["PPOLag"]).PPOLag(agent, cfg)
+    seen = []
+    algo.policy_advantage = lambda a_r, a_c: seen.append((a_r.clone(), a_c.clone())) or a_r
+    algo.update(data)
+    assert len(seen) == 4  # 200 samples in minibatches of 50
+    r, c = torch.cat([s[0] for s in seen]), torch.cat([s[1] for s in seen])
+    if scope == "minibatch":  # every minibatch has mean 0 and std 1 for both
+        for a_r, a_c in seen:
+            for x in (a_r, a_c):
+                assert abs(float(x.mean())) < 1e-5 and float(x.std()) == pytest.approx(1.0, rel=1e-4)
+    else:  # the epoch's A_R standardised, its A_C centred only (its scale kept: std about 4)
+        want_r = (data["adv_r"] - data["adv_r"].mean()) / (data["adv_r"].std() + 1e-8)
+        want_c = data["adv_c"] - data["adv_c"].mean()
+        assert torch.allclose(torch.sort(r).values, torch.sort(want_r).values, atol=1e-5)
+        assert torch.allclose(torch.sort(c).values, torch.sort(want_c).values, atol=1e-5)
+        assert float(c.std()) == pytest.approx(float(data["adv_c"].std()), rel=1e-5)
+
+
 def noise_batch(agent, n, gen):
     """A batch whose advantages are independent of the actions: every gradient is pure sampling noise."""
     obs = torch.randn(n, 3, generator=gen)

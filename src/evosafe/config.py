@@ -121,7 +121,10 @@ class PPOOptions:
     linear_lr_decay: bool = option(True, "decay both learning rates linearly to 0 over training")
     max_grad_norm: float = option(40.0, "gradient-norm clip (0: off)", at_least=0)
     critic_norm_coef: float = option(0.001, "L2 penalty on critic weights", at_least=0)
-    adv_norm: bool = option(True, "standardise advantages per minibatch")
+    adv_norm: bool = option(True, "standardise the advantages (see adv_norm_scope)")
+    adv_norm_scope: str = option("minibatch", "PPO family: standardise A_R and A_C in each minibatch (minibatch), or "
+                                 "standardise A_R and only centre A_C over the whole epoch (epoch: OmniSafe 0.5.0's "
+                                 "buffer); CPO always does the latter", choices=("minibatch", "epoch"))
 
 
 @dataclass

@@ -93,7 +93,7 @@ class PPO:
         cfg = self.cfg
         adv_r = mb["adv_r"]
         adv_c = mb["adv_c"] if self.uses_cost_advantage else None
-        if cfg.adv_norm:
+        if cfg.adv_norm and cfg.adv_norm_scope == "minibatch":
             adv_r = standardize(adv_r)
             adv_c = standardize(adv_c) if adv_c is not None else None
         logp = self.agent.log_prob(mb["obs"], mb["actions"])
@@ -147,6 +147,8 @@ class PPO:
         count = 0
         kl, stop_iter = 0.0, cfg.update_iters
         keys = self.BATCH_KEYS if self.uses_cost_advantage else tuple(k for k in self.BATCH_KEYS if k != "adv_c")
+        if cfg.adv_norm and cfg.adv_norm_scope == "epoch":  # once over the epoch, as OmniSafe's buffer does
+            data = {**data, "adv_r": standardize(data["adv_r"]), "adv_c": data["adv_c"] - data["adv_c"].mean()}
         for it in range(cfg.update_iters):
             for mb in self.minibatches(data, keys):
                 closs, lr, lc = self.critic_loss(mb)
