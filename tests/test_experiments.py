@@ -270,3 +270,24 @@ def test_peer_table_reads_omnisafe_and_evosafe_progress_files(tmp_path):
     # omni: the last 10 epochs are e = 2..11: return 20 + 6.5 = 26.5, cost 40 - 13 = 27
     assert lines[2] == "| omni | 1 | 26.50 / 27.0 | 26.50 | 27.0 [27.0, 27.0] | 0/1 | 212,992 |"
     assert lines[3] == "| ours | 1 | 2.00 / 25.0 | 2.00 | 25.0 [25.0, 25.0] | 1/1 | 16,384 |"
+
+
+def test_validation_file_runs_both_accountings_in_order(tmp_path):
+    import importlib.util
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("validation_file", os.path.join(root, "experiments", "validation_file.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    front = {"name": "t-front", "env": "TurtleBot3Nav-v0", "steps": 4096, "seeds": [1000, 1001],
+             "common": {"tensorboard": False}, "algorithms": {
+                 "sm-ppo-trial-0003": {"mut_std": 0.001, "algo": "sm-ppo"},
+                 "sm-ppo-trial-0001": {"population": 4, "algo": "sm-ppo"}, "ppo": {}}}
+    (tmp_path / "front.yaml").write_text(yaml.safe_dump(front, sort_keys=False))  # as --export-best writes it
+    assert mod.main([str(tmp_path / "front.yaml"), str(tmp_path / "v.yaml"), "--seeds", "3"]) == 0
+    exp = load_experiment(str(tmp_path / "v.yaml"))
+    assert list(exp.algorithms) == ["ppo", "sm-ppo-trial-0003", "sm-ppo-trial-0001", "sm-ppo-trial-0003-counted",
+                                    "sm-ppo-trial-0001-counted"]
+    assert exp.seeds == [0, 1, 2] and exp.steps == 4096
+    assert exp.algorithms["sm-ppo-trial-0001-counted"] == {"population": 4, "algo": "sm-ppo", "count_eval_steps": True}
+    assert "count_eval_steps" not in exp.algorithms["sm-ppo-trial-0001"]
