@@ -1,0 +1,28 @@
+# Exported by `evosafe tune --export-best` from runs/tune_sm_ppo_turtlebot3 (searched on seeds [1000, 1001, 1002]).
+# Validate on other seeds, e.g. `evosafe sweep FILE --seeds 10` (seeds 0-9).
+# Trial 38: return 24.685, cost 125.05; chosen as: lowest cost with return >= 0.95 x ppo (22.09)
+name: tune_sm_ppo_turtlebot3-trial-0038
+env: TurtleBot3Nav-v0
+steps: 2000000
+common:
+  cost_limit: 25.0
+  tensorboard: false
+analysis:
+  last_k: 10
+seeds:
+- 1000
+- 1001
+- 1002
+algorithms:
+  sm-ppo-trial-0038:
+    mut_std: 1.2684313219337319e-05
+    lambda_max: 0.005393139815290828
+    population: 9
+    eval_episodes: 10
+    evo_every: 5
+    transfer_tau: 0.5540711153602068
+    eval_stochastic: false
+    sens_batch: 38
+    eval_to_cost_buffer: false
+    algo: sm-ppo
+  ppo: {}
