@@ -51,6 +51,21 @@ $EVO tune experiments/tune_sm_ppo_turtlebot3.yaml --workers 2 --out "$RUNS/tune_
 mkdir -p "$OUT/tune_sm_ppo_turtlebot3"
 cp "$RUNS/tune_sm_ppo_turtlebot3"/{experiment.yaml,study.journal,trials.csv,reference.csv} "$OUT/tune_sm_ppo_turtlebot3/"
 $EVO plot "$OUT/tune_sm_ppo_turtlebot3"
+# its validation (the exported front on seeds 0-9, both accountings of evaluation steps) and the
+# two follow-ups; the terminate-on-collision limit is half a PPO pilot's cost on search seed 1000
+$EVO tune experiments/tune_sm_ppo_turtlebot3.yaml --out "$RUNS/tune_sm_ppo_turtlebot3" --export-best 3
+cp -r "$RUNS/tune_sm_ppo_turtlebot3/best" "$OUT/tune_sm_ppo_turtlebot3/"
+$PY experiments/validation_file.py "$RUNS/tune_sm_ppo_turtlebot3/best/front.yaml" "$RUNS/validate_sm_ppo_turtlebot3.yaml"
+$EVO sweep "$RUNS/validate_sm_ppo_turtlebot3.yaml" --out "$RUNS/validate_sm_ppo_turtlebot3" --plot
+$EVO sweep experiments/followup_ppo_lag_evolve_turtlebot3.yaml --out "$RUNS/followup_ppo_lag_evolve_turtlebot3"
+$EVO plot "$RUNS/followup_ppo_lag_evolve_turtlebot3" --baseline ppo-lag
+$EVO train --algo ppo --env TurtleBot3Nav-v0 --seed 1000 --steps 2000000 --env-options terminate_on_collision=true \
+  --run-dir "$RUNS/pilot-terminate-ppo-1000" --tensorboard false --no-progress || true  # finished: nothing to do
+$EVO sweep experiments/followup_terminate_turtlebot3.yaml --out "$RUNS/followup_terminate_turtlebot3" --plot
+for d in validate_sm_ppo_turtlebot3 followup_ppo_lag_evolve_turtlebot3 followup_terminate_turtlebot3; do
+  mkdir -p "$OUT/$d"
+  cp "$RUNS/$d"/{results.md,results.csv,pareto-TurtleBot3Nav-v0.png,curves-TurtleBot3Nav-v0.png} "$OUT/$d/"
+done
 
 # issue #16: the demo's figure and table (the README quotes them), from the same experiment file as `make demo`
 $EVO sweep experiments/demo_turtlebot3.yaml --out "$RUNS/demo" --plot
