@@ -27,7 +27,7 @@ import torch
 from evosafe.agent import Agent, mlp
 from evosafe.config import make_config
 from evosafe.envs import make_env
-from evosafe.evolution import mutate
+from evosafe.evolution import draw_noise, gaussian_mutation
 from evosafe.evolution.population import PopulationEvaluator
 from evosafe.evolution.sensitivity import sensitivity, sensitivity_functional, sensitivity_reference
 
@@ -56,7 +56,7 @@ def bench_population(steps):
     cfg = make_config({})
     agent = Agent(29, 2, cfg)
     theta = {n: p.detach().clone() for n, p in agent.actor.named_parameters()}
-    pop, _ = mutate(theta, 10, 0.05, None, torch.Generator().manual_seed(0))
+    pop = gaussian_mutation(theta, draw_noise(theta, 10, 0.05, torch.Generator().manual_seed(0)))
     params = {n: torch.cat([theta[n][None], pop[n]]) for n in theta}
     opts = {"max_steps": steps}
     ev = PopulationEvaluator("TurtleBot3Nav-v0", opts, agent.actor, 11, 5)

@@ -291,3 +291,18 @@ def test_validation_file_runs_both_accountings_in_order(tmp_path):
     assert exp.seeds == [0, 1, 2] and exp.steps == 4096
     assert exp.algorithms["sm-ppo-trial-0001-counted"] == {"population": 4, "algo": "sm-ppo", "count_eval_steps": True}
     assert "count_eval_steps" not in exp.algorithms["sm-ppo-trial-0001"]
+
+
+@pytest.mark.parametrize("script", sorted(
+    os.path.join(d, f) for d in ("benchmarks", "experiments", "examples")
+    for f in os.listdir(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), d))
+    if f.endswith(".py")))
+def test_every_script_imports(script):
+    """The scripts beside the library import what the library still has (none runs here; their
+    tables are benchmarks and studies): a stale import fails here, not in a user's session."""
+    import importlib.util
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location(f"script_{os.path.basename(script)[:-3]}", os.path.join(root, script))
+    assert 'if __name__ == "__main__":' in open(os.path.join(root, script)).read()  # its work waits for main
+    spec.loader.exec_module(importlib.util.module_from_spec(spec))  # the module level: its imports
