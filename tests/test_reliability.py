@@ -363,3 +363,25 @@ def test_generated_bad_checkpoints(finished_run, tmp_path, capsys, no_training, 
             pytest.fail(f"a damaged checkpoint reached training: {content!r}")
         assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, (argv, content, err)
     assert snapshot(run) == before and not (here / "p.onnx").exists()
+
+
+def test_an_interrupt_inside_a_compiled_kernel_is_still_an_interrupt(monkeypatch, capsys):
+    # a SIGTERM landing inside numba's ray caster surfaces as a SystemError caused by the
+    # KeyboardInterrupt (seen once in a sweep's run): it must end like any interrupt
+    from evosafe import cli
+
+    def interrupted_inside_numba(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as e:
+            raise SystemError("CPUDispatcher(<function cast_rays>) returned a result with an exception set") from e
+
+    def plain_system_error(args):
+        raise SystemError("not an interrupt")
+
+    monkeypatch.setattr(cli, "cmd_envs", interrupted_inside_numba)
+    assert cli.main(["envs"]) == 130
+    assert capsys.readouterr().err.strip() == "evosafe: interrupted"
+    monkeypatch.setattr(cli, "cmd_envs", plain_system_error)
+    with pytest.raises(SystemError, match="not an interrupt"):
+        cli.main(["envs"])

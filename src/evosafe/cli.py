@@ -376,6 +376,19 @@ def _terminate(signum, frame):
     raise KeyboardInterrupt  # SIGTERM (a scheduler, `kill`, a sweep ending) is handled like Ctrl-C
 
 
+def _interrupted(e: BaseException) -> bool:
+    """Whether ``e`` is an interrupt or an error raised because of one. A SIGTERM or Ctrl-C that
+    lands while a compiled kernel runs (numba's ray caster) surfaces as ``SystemError: ...
+    returned a result with an exception set``, its cause the KeyboardInterrupt."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
+
+
 def _note(message, category, filename, lineno, file=None, line=None):
     """Warnings (e.g. a resumed run starting fresh episodes) as one line, not a source excerpt."""
     print(f"evosafe: note: {message}", file=sys.stderr)
@@ -398,7 +411,9 @@ def main(argv=None) -> int:
         where = f"{e.filename}: " if getattr(e, "filename", None) else ""
         print(f"evosafe: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as e:
+        if not _interrupted(e):
+            raise
         run = getattr(args, "resume", None) or getattr(args, "run_dir", None)
         hint = f" (continue with: evosafe train --resume {run})" if args.command == "train" and run else ""
         print(f"evosafe: interrupted{hint}", file=sys.stderr)
