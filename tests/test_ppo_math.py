@@ -105,3 +105,16 @@ def test_twin_critic_is_two_independent_mlps():
         assert torch.allclose(w0.T @ w0, 2 * torch.eye(5), atol=1e-5)
     v_r.sum().backward()
     assert all(w.grad[1].abs().sum() == 0 for w in twin.weights)  # the cost critic shares nothing
+
+
+@pytest.mark.parametrize("critic_decay, critic_lr", [(True, 0.25 * 0.002), (False, 0.002)])
+def test_linear_decay_reaches_the_critics_only_with_critic_lr_decay(critic_decay, critic_lr):
+    from evosafe.agent import Agent
+    from evosafe.algos.ppo import PPO
+    from evosafe.config import make_config
+
+    cfg = make_config({"actor_lr": 0.001, "critic_lr": 0.002, "critic_lr_decay": critic_decay})
+    algo = PPO(Agent(3, 2, cfg), cfg)
+    algo.set_lr_fraction(0.25)
+    assert algo.opt.param_groups[0]["lr"] == pytest.approx(0.25 * 0.001)  # the policy's decays either way
+    assert algo.opt.param_groups[1]["lr"] == pytest.approx(critic_lr)

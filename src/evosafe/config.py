@@ -119,6 +119,8 @@ class PPOOptions:
     actor_lr: float = option(3e-4, "policy learning rate (Adam, eps 1e-5)", above=0)
     critic_lr: float = option(3e-4, "reward and cost critic learning rate", above=0)
     linear_lr_decay: bool = option(True, "decay both learning rates linearly to 0 over training")
+    critic_lr_decay: bool = option(True, "with linear_lr_decay, decay the critics' learning rate too (false: only the "
+                                   "policy's, as OmniSafe 0.5.0, whose critics keep theirs)")
     max_grad_norm: float = option(40.0, "gradient-norm clip (0: off)", at_least=0)
     critic_norm_coef: float = option(0.001, "L2 penalty on critic weights", at_least=0)
     adv_norm: bool = option(True, "standardise the advantages (see adv_norm_scope)")

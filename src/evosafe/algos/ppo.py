@@ -68,8 +68,10 @@ class PPO:
 
     # -- shared machinery ---------------------------------------------------------------------
     def set_lr_fraction(self, frac: float) -> None:
+        """The learning rates at a fraction ``frac`` of their start (linear decay); the critics'
+        stay at their start when ``critic_lr_decay`` is off."""
         self.opt.param_groups[0]["lr"] = self.cfg.actor_lr * frac
-        self.opt.param_groups[1]["lr"] = self.cfg.critic_lr * frac
+        self.opt.param_groups[1]["lr"] = self.cfg.critic_lr * (frac if self.cfg.critic_lr_decay else 1.0)
 
     def minibatches(self, data: dict, keys):
         """One shuffled pass: the chosen fields permuted once, then cut into contiguous minibatch
