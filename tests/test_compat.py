@@ -11,7 +11,10 @@ import pytest
 
 import evosafe
 from evosafe.algos import ALGOS
-from evosafe.config import ALGO_NAMES, EVOLVE_NAMES, make_config
+from evosafe import checkpoint as ckpt
+from evosafe.checkpoint import checkpoint_path
+from evosafe.config import ALGO_NAMES, EVOLVE_NAMES, make_config, saved_config
+from evosafe.episodes import load_agent
 from evosafe.evolution import OPERATORS
 from evosafe.logging import read_rows
 from evosafe.trainer import load_run_config
@@ -56,9 +59,15 @@ def test_an_old_cpo_run_keeps_its_trust_region(old_runs):
     assert "target_kl: 0.01" in text and "cpo_trust_region" not in text
     cfg = load_run_config(run)
     assert cfg.cpo_trust_region == 0.01 and cfg.target_kl == 0.01
+    # trained before cpo_constraint existed, i.e. per-step, which is no longer the default
+    assert "cpo_constraint" not in text and cfg.cpo_constraint == "per-step"
+    assert make_config({"algo": "cpo"}).cpo_constraint == "episodic"
     r = evosafe.train(resume=run, steps=256 * 4)
     assert r.env_steps == 256 * 4
     assert "cpo_trust_region: 0.01" in open(os.path.join(run, "config.yaml")).read()
+    assert "cpo_constraint: per-step" in open(os.path.join(run, "config.yaml")).read()
+    state = ckpt.load(checkpoint_path(run))  # the checkpoint's copy of the config says the same
+    assert state["config"]["cpo_constraint"] == "per-step" and load_agent(run)[1].cpo_constraint == "per-step"
     rows = read_rows(os.path.join(run, "progress.csv"))
     assert all(float(x["Train/KL"]) <= 0.01 + 1e-9 for x in rows)
 
@@ -68,3 +77,16 @@ def test_target_kl_is_cpo_trust_region_only_where_that_is_not_given():
     assert make_config({"algo": "cpo", "target_kl": 0.03}).cpo_trust_region == 0.03  # the old spelling
     assert make_config({"algo": "cpo", "target_kl": 0.03, "cpo_trust_region": 0.02}).cpo_trust_region == 0.02
     assert make_config({"algo": "ppo", "target_kl": 0.03}).cpo_trust_region == 0.01  # PPO's early stop only
+
+
+def test_cpo_has_its_own_critic_settings_over_the_task_preset():
+    cpo, ppo = make_config({"algo": "cpo"}), make_config({"algo": "ppo"})
+    assert (cpo.batch_size, cpo.critic_lr) == (128, 0.001) and (ppo.batch_size, ppo.critic_lr) == (1024, 0.0003)
+    assert make_config({"algo": "cpo", "env": "SafetyPointGoal1-v0"}).batch_size == 128
+    assert make_config({"algo": "cpo", "batch_size": 256, "critic_lr": 0.002}).batch_size == 256  # the user's wins
+    assert make_config({"algo": "cpo", "critic_lr": 0.002}).critic_lr == 0.002
+    # a saved configuration keeps what it says, and what it does not say means the default of its time
+    saved = make_config({"algo": "cpo", "cpo_constraint": "per-step"}).to_dict()
+    assert saved_config(saved).to_dict() == saved
+    del saved["cpo_constraint"]
+    assert saved_config(saved).cpo_constraint == "per-step" and make_config(saved).cpo_constraint == "episodic"

@@ -97,6 +97,31 @@ def test_cpo_cases_on_hand_made_values():
     check(case, step, 2, [math.sqrt(0.02), 0.0])
 
 
+def test_the_two_units_of_c_on_one_hand_made_problem():
+    # H = I, g = e1, b = e2 (q = s = 1, r = 0); episodes of 1000 steps, J_C 20 over the limit d = 25
+    e1, e2 = torch.tensor([1.0, 0.0]), torch.tensor([0.0, 1.0])
+    agent = Agent(3, 2, make_config({}))
+
+    def step_for(unit, ep_cost):
+        algo = CPO(agent, make_config({"algo": "cpo", "cpo_constraint": unit}))
+        algo.begin_epoch(ep_cost, 1000.0)
+        return cpo_step(e1, e2, 1.0, 0.0, 1.0, algo.c, DELTA)
+
+    # per-step c = 0.02: B = 0.02 - 0.0004 > 0, case 1: lambda = sqrt(1 / 0.0196) = 7.143,
+    # nu = lambda c = 0.1429, the step (e1 - nu e2) / lambda trades return against the predicted cost
+    case, step, lam, nu = step_for("per-step", 45.0)
+    check(case, step, 1, [0.14, -0.02])
+    assert lam == pytest.approx(1 / math.sqrt(0.0196), rel=1e-6) and nu == pytest.approx(0.02 / math.sqrt(0.0196), rel=1e-6)
+    # episodic c = 20: B = 0.02 - 400 < 0, case 0: the pure recovery step -sqrt(2 delta / s) b
+    check(*step_for("episodic", 45.0)[:2], 0, [0.0, -math.sqrt(0.02)])
+    # 20 under the limit: per-step c = -0.02 is case 2 with the constraint inactive (nu = 0), episodic
+    # c = -20 case 3; both take the reward's natural step sqrt(2 delta / q) g
+    case, step, _, nu = step_for("per-step", 5.0)
+    assert case == 2 and nu == 0.0
+    check(case, step, 2, [math.sqrt(0.02), 0.0])
+    check(*step_for("episodic", 5.0)[:2], 3, [math.sqrt(0.02), 0.0])
+
+
 def test_omnisafe_cpo_step_on_hand_made_values():
     # the same H = I problems; OmniSafe 0.5.0's step agrees with the closed form where r = g.b = 0
     # and where the case needs no dual (0, 3, 4), and differs where r != 0 in cases 1 and 2
@@ -129,8 +154,8 @@ def test_omnisafe_cpo_step_on_hand_made_values():
 
 def test_cpo_constraint_units_and_kl_variants():
     agent = Agent(3, 2, make_config({}))
-    per_step = CPO(agent, make_config({"algo": "cpo"}))
-    episodic = CPO(agent, make_config({"algo": "cpo", "cpo_constraint": "episodic"}))
+    per_step = CPO(agent, make_config({"algo": "cpo", "cpo_constraint": "per-step"}))
+    episodic = CPO(agent, make_config({"algo": "cpo"}))  # the default
     per_step.begin_epoch(45.0, 1000.0)
     episodic.begin_epoch(45.0, 1000.0)
     assert per_step.c == pytest.approx(0.02) and episodic.c == pytest.approx(20.0)  # (45 - 25) / 1000 and 45 - 25

@@ -238,11 +238,11 @@ def _add_backend_args(p) -> None:
 def add_train_parser(sub) -> None:
     import dataclasses
 
-    from .config import ENV_PRESETS, SECTIONS, TrainConfig, limit_text
+    from .config import ALGO_PRESETS, ENV_PRESETS, SECTIONS, TrainConfig, limit_text
 
     t = sub.add_parser(
         "train", help="train an agent",
-        description="Train an agent. Precedence: defaults < task presets < --config file < flags.",
+        description="Train an agent. Precedence: defaults < task presets < algorithm presets < --config file < flags.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     t.add_argument("--config", default=None, help="YAML file of config keys (the flags' names with _)")
@@ -255,7 +255,7 @@ def add_train_parser(sub) -> None:
         group = t.add_argument_group(f"{title} options", section.__doc__)
         for f in dataclasses.fields(section):
             name, default = f.name, getattr(defaults, f.name)
-            presets = [f"{key}: {p[name]}" for key, p in ENV_PRESETS.items() if name in p]
+            presets = [f"{key}: {p[name]}" for key, p in (*ENV_PRESETS.items(), *ALGO_PRESETS.items()) if name in p]
             limits = limit_text(f.metadata)
             help_text = (f.metadata["help"] + (f" ({'; '.join(presets)})" if presets else "")
                          + (f"; {limits}" if limits and not f.metadata.get("choices") else ""))

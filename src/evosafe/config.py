@@ -162,9 +162,12 @@ class CPOOptions:
     """CPO's trust-region step (Achiam et al. 2017)."""
     cpo_trust_region: float = option(0.01, "cpo: trust-region size delta, the largest mean KL of a step "
                                      "(OmniSafe's CPO.yaml: 0.01)", above=0)
-    cpo_constraint: str = option("per-step", "cpo: the constraint value c, per-step (J_C - d) / EpLen, Achiam et al.'s "
-                                 "units for the per-step cost surrogate, or episodic J_C - d with the same "
-                                 "unscaled cost gradient, OmniSafe 0.5.0's", choices=("per-step", "episodic"))
+    cpo_constraint: str = option("episodic", "cpo: the constraint value c beside the per-step cost surrogate's gradient: "
+                                 "episodic J_C - d (OmniSafe 0.5.0's; c then dwarfs the step's predicted cost "
+                                 "change, so CPO takes its pure cost-recovery step while J_C exceeds d and the "
+                                 "reward's natural step while J_C is below it) or per-step (J_C - d) / EpLen "
+                                 "(Achiam et al.'s units, c and the surrogate on one scale)",
+                                 choices=("per-step", "episodic"))
     cpo_kl: str = option("sum", "cpo: the trust region's KL of the diagonal Gaussian, summed over action dimensions "
                          "(the policies' KL) or averaged over them (OmniSafe 0.5.0's; twice the region on a 2-D "
                          "action)", choices=("sum", "mean"))
@@ -258,6 +261,19 @@ ENV_PRESETS = {
     "TurtleBot3Nav-v0": {"num_envs": 32, "steps_per_epoch": 8192, "batch_size": 1024, "update_iters": 10},
 }
 
+# Algorithm-dependent defaults, applied where the user did not set the field, before (so over)
+# the task's preset. CPO's critics (its batch_size is only theirs: the policy takes one
+# trust-region step over the whole epoch) are regressed with OmniSafe's CPO.yaml settings, which
+# issue #17 found decide most of CPO's distance from the limit on TurtleBot3Nav-v0.
+ALGO_PRESETS = {
+    "cpo": {"critic_lr": 0.001, "batch_size": 128},
+}
+
+# Defaults that changed after runs were saved without the option: a saved run configuration (its
+# config.yaml, its checkpoint's) that lacks one of these keys was trained with the value here,
+# the default of its time (see :func:`saved_config`).
+SAVED_RUN_DEFAULTS = {"cpo_constraint": "per-step"}
+
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 _DEFAULTS = TrainConfig()
 
@@ -310,7 +326,7 @@ def _coerce(name: str, value):
 
 
 def make_config(overrides: dict) -> TrainConfig:
-    """Defaults <- env preset (for fields not given) <- ``overrides``; validated.
+    """Defaults <- task preset <- algorithm preset (each for fields not given) <- ``overrides``; validated.
 
     CPO's trust region was once read from ``target_kl``: a CPO run that gives ``target_kl`` and
     not ``cpo_trust_region`` (its ``config.yaml`` written before the rename, or an old command)
@@ -324,12 +340,20 @@ def make_config(overrides: dict) -> TrainConfig:
     values = {k: _coerce(k, v) for k, v in overrides.items()}
     if values.get("algo") == "sm-ppo":
         values.setdefault("evolve", "safety")
+    for k, v in ALGO_PRESETS.get(values.get("algo", TrainConfig.algo), {}).items():
+        values.setdefault(k, v)
     env = values.get("env", TrainConfig.env)
     for k, v in ENV_PRESETS.get(env, {}).items():
         values.setdefault(k, v)
     if values.get("algo") == "cpo" and "target_kl" in values and "cpo_trust_region" not in values:
         values["cpo_trust_region"] = values["target_kl"]
     return TrainConfig(**values).validate()
+
+
+def saved_config(data: dict) -> TrainConfig:
+    """A run's saved configuration (its ``config.yaml`` or its checkpoint's) as it was trained:
+    keys it lacks take :data:`SAVED_RUN_DEFAULTS`, the defaults of their time, not today's."""
+    return make_config({**{k: v for k, v in SAVED_RUN_DEFAULTS.items() if k not in data}, **data})
 
 
 def load_yaml(path: str) -> dict:

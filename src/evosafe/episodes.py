@@ -9,7 +9,7 @@ import numpy as np
 
 from . import checkpoint as ckpt
 from .agent import Agent
-from .config import make_config
+from .config import saved_config
 from .envs import make_env
 from .errors import EvosafeError
 
@@ -25,7 +25,7 @@ def load_agent(run_dir: str):
     bad = ckpt.first_non_finite(state.get("agent", {}))
     if bad:
         raise EvosafeError(f"{path} holds a policy with NaN or infinite numbers ({bad}); refusing to use it")
-    cfg = make_config({k: v for k, v in state["config"].items()})
+    cfg = saved_config(dict(state["config"]))
     env = make_env(cfg.env, num_envs=1, seed=0, **cfg.env_options)
     agent = Agent(env.single_observation_space.shape[0], env.single_action_space.shape[0], cfg, cfg.num_envs)
     env.close()

@@ -23,7 +23,7 @@ from . import checkpoint as ckpt
 from .checkpoint import checkpoint_path
 from .agent import Agent
 from .algos import get_algo
-from .config import EvolutionOptions, TrainConfig, dump_yaml, load_yaml, make_config
+from .config import EvolutionOptions, TrainConfig, dump_yaml, load_yaml, make_config, saved_config
 from .envs import env_dirname, make_env
 from .errors import EvosafeError, NonFinite, TrainingStopped
 from .logging import CSVLog, ProgressBar, TensorBoard
@@ -140,7 +140,7 @@ def load_run_config(run_dir: str) -> TrainConfig:
         raise EvosafeError(f"{path} is damaged: it does not name the run's {' and '.join(missing)} (evosafe writes every "
                            "option there); restore it or train anew")
     data["run_dir"] = run_dir
-    return make_config(data)
+    return saved_config(data)
 
 
 class Trainer:

@@ -2,8 +2,7 @@
 
 Around the rollout policy theta_old, with the reward surrogate's gradient ``g``, the cost
 surrogate's gradient ``b``, the Fisher matrix ``H`` of the mean KL and the constraint value
-``c = (J_C - d) / EpLen`` (the episodic excess over the limit, per step, the units of the
-per-step cost surrogate), CPO solves
+``c``, CPO solves
 
     max_x  g^T x    s.t.   c + b^T x <= 0,   1/2 x^T H x <= delta      (delta = cpo_trust_region)
 
@@ -20,6 +19,16 @@ analytically through its dual. With ``q = g^T H^-1 g``, ``r = g^T H^-1 b``, ``s 
   each projected onto the range of lambda where its case holds;
 * case 0, infeasible and unrecoverable: the recovery step ``-sqrt(2 delta / s) H^-1 b`` that only
   reduces cost.
+
+Two units of ``c`` (``cpo_constraint``). Achiam et al.'s ``per-step``: ``c = (J_C - d) / EpLen``,
+the episodic excess per step, the units of the per-step surrogate whose change ``b^T x``
+predicts. OmniSafe 0.5.0's ``episodic`` (the default since issue #17): ``c = J_C - d`` beside the
+same ``b``. Then ``c^2 / s`` dwarfs ``2 delta`` whenever ``|J_C - d|`` exceeds ``sqrt(2 delta s)``
+(a fraction of one collision per episode), so a violated limit is case 0, the pure recovery step,
+and a satisfied one case 3, the reward's natural step: CPO alternates between the two instead of
+trading reward against a predicted cost change. On TurtleBot3Nav-v0, with OmniSafe's critic
+settings (the ``cpo`` entry of ``ALGO_PRESETS``), it is what brings CPO to its limit
+(``docs/results/README.md``, "Our CPO against OmniSafe's").
 
 A backtracking line search (factor ``line_search_decay``, up to ``line_search_steps``) then takes
 the largest fraction of the step that keeps the mean KL within ``cpo_trust_region``, does not lower the
@@ -146,8 +155,9 @@ class CPO(PPO):
         self.c = 0.0
 
     def begin_epoch(self, ep_cost: float, ep_len: float) -> dict:
-        """The constraint value c from the latest episodes: ``(J_C - d) / EpLen`` (per-step, the
-        units of the per-step cost surrogate; Achiam et al.) or ``J_C - d`` (episodic, OmniSafe)."""
+        """The constraint value c from the latest episodes: ``J_C - d`` (episodic, OmniSafe's, the
+        default) or ``(J_C - d) / EpLen`` (per-step, the units of the per-step cost surrogate;
+        Achiam et al.)."""
         if not math.isnan(ep_cost):
             excess = ep_cost - self.cfg.cost_limit
             self.c = excess / max(ep_len, 1.0) if self.cfg.cpo_constraint == "per-step" else excess
