@@ -15,7 +15,8 @@ common:
   cost_limit: 25.0
   tensorboard: false
 algorithms:
-  cpo-critics-constant: {algo: cpo, critic_lr: 0.001, batch_size: 128, critic_lr_decay: false}
+  cpo-critics-constant: {algo: cpo, critic_lr: 0.001, batch_size: 128, critic_lr_decay: false,
+                         cpo_constraint: per-step}  # the default when it ran (b2f26cd), spelled out since
   cpo-omnisafe-full: {algo: cpo, cpo_constraint: episodic, cpo_kl: mean, cpo_solver: omnisafe,
                       constraint_estimate: window, critic_lr: 0.001, batch_size: 128, fvp_fraction: 1.0,
                       num_envs: 16, steps_per_epoch: 16384, critic_lr_decay: false, init_std: 1.0}

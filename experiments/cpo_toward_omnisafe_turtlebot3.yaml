@@ -19,6 +19,10 @@ steps: 2000000
 common:
   cost_limit: 25.0
   tensorboard: false
+  # CPO's defaults when these runs were made (95f496a), spelled out since #17 changed them
+  cpo_constraint: per-step
+  critic_lr: 0.0003
+  batch_size: 1024
 algorithms:
   cpo: {algo: cpo}
   cpo-episodic: {algo: cpo, cpo_constraint: episodic}

@@ -73,3 +73,17 @@ mkdir -p "$OUT/demo_turtlebot3"
 cp "$RUNS/demo"/{results.md,results.csv,pareto-TurtleBot3Nav-v0.png,curves-TurtleBot3Nav-v0.png} "$OUT/demo_turtlebot3/"
 cp "$RUNS/demo/pareto-TurtleBot3Nav-v0.png" docs/img/demo-pareto.png
 cp "$RUNS/demo/curves-TurtleBot3Nav-v0.png" docs/img/demo-curves.png
+
+# issue #17: our CPO one change at a time toward OmniSafe 0.5.0's (rounds 1-3, the old defaults
+# spelled out in the files), the peer's runs (../shared/peers/omnisafe/, a separate venv; ~19 min a
+# CPO or IPO run, ~57 min a PPOLag run), and the table of both from their progress.csv files
+for r in "" _round2 _round3; do
+  $EVO sweep "experiments/cpo_toward_omnisafe${r}_turtlebot3.yaml" --workers 1 --out "$RUNS/cpo_toward_omnisafe$r"
+done
+# peer: for each of CPO 16384 16, IPO 16384 16, PPOLag 16384 16 (seeds 0 1) and CPO 8192 32 (seed 0):
+#   OMP_NUM_THREADS=1 ../omnisafe-venv/bin/python ../shared/peers/omnisafe/run_omnisafe.py ALGO 2000000 SPE NENV SEED DIR
+# then copy each run's progress.csv and config.json to $OUT/omnisafe_peer_turtlebot3/ALGO-SPExNENV-sSEED/
+$PY experiments/peer_table.py $(for v in cpo cpo-episodic cpo-kl-mean cpo-solver cpo-window cpo-critics cpo-fvp-all \
+  cpo-batch cpo-omnisafe-like; do echo "$v=$RUNS/cpo_toward_omnisafe/$v"; done) > "$OUT/cpo_toward_omnisafe_turtlebot3/round1.md"
+$PY experiments/peer_table.py "cpo-episodic-critics=$RUNS/cpo_toward_omnisafe_round2/cpo-episodic-critics" \
+  "cpo-critics-constant=$RUNS/cpo_toward_omnisafe_round3/cpo-critics-constant" > "$OUT/cpo_toward_omnisafe_turtlebot3/round2_round3.md"
