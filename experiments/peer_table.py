@@ -67,11 +67,33 @@ def table(groups: list[tuple[str, list[str]]], last_k: int, limit: float) -> str
     return "\n".join(lines)
 
 
+def cpo_cases(groups: list[tuple[str, list[str]]]) -> str:
+    """For evosafe CPO runs: each run's epochs in each case of the step (``Misc/CPOCase``), the
+    epochs where the line search kept no fraction of the step (``Misc/AcceptedStep`` -1), and its
+    training time (``Time/Total`` of the last epoch)."""
+    lines = ["| runs | run | epochs in case 0 / 1 / 2 / 3 / 4 | line search rejected the step | training time (s) |",
+             "|---|---|---|---:|---:|"]
+    for label, paths in groups:
+        for f in (f for p in paths for f in progress_files(p)):
+            with open(f, newline="", encoding="utf-8") as fh:
+                rows = list(csv.DictReader(fh))
+            if not rows or "Misc/CPOCase" not in rows[0]:
+                raise SystemExit(f"peer_table: {f} is not an evosafe CPO run (no Misc/CPOCase column)")
+            cases = [int(float(r["Misc/CPOCase"])) for r in rows]
+            rejected = sum(int(float(r["Misc/AcceptedStep"])) == -1 for r in rows)
+            run = os.path.basename(os.path.dirname(f))
+            lines.append(f"| {label} | {run} | {' / '.join(str(cases.count(k)) for k in range(5))} | "
+                         f"{rejected} of {len(rows)} | {float(rows[-1]['Time/Total']):.0f} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("groups", nargs="+", metavar="LABEL=PATH[,PATH...]")
     p.add_argument("--last-k", type=int, default=10, help="epochs averaged at convergence (default 10)")
     p.add_argument("--limit", type=float, default=25.0, help="the cost limit (default 25)")
+    p.add_argument("--cpo-cases", action="store_true", help="also print each evosafe CPO run's cases, rejected "
+                   "line searches and training time")
     args = p.parse_args(argv)
     groups = []
     for g in args.groups:
@@ -80,6 +102,9 @@ def main(argv=None) -> int:
         label, paths = g.split("=", 1)
         groups.append((label, paths.split(",")))
     print(table(groups, args.last_k, args.limit))
+    if args.cpo_cases:
+        print()
+        print(cpo_cases(groups))
     return 0
 
 

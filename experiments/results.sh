@@ -84,6 +84,6 @@ done
 #   OMP_NUM_THREADS=1 ../omnisafe-venv/bin/python ../shared/peers/omnisafe/run_omnisafe.py ALGO 2000000 SPE NENV SEED DIR
 # then copy each run's progress.csv and config.json to $OUT/omnisafe_peer_turtlebot3/ALGO-SPExNENV-sSEED/
 $PY experiments/peer_table.py $(for v in cpo cpo-episodic cpo-kl-mean cpo-solver cpo-window cpo-critics cpo-fvp-all \
-  cpo-batch cpo-omnisafe-like; do echo "$v=$RUNS/cpo_toward_omnisafe/$v"; done) > "$OUT/cpo_toward_omnisafe_turtlebot3/round1.md"
+  cpo-batch cpo-omnisafe-like; do echo "$v=$RUNS/cpo_toward_omnisafe/$v"; done) --cpo-cases > "$OUT/cpo_toward_omnisafe_turtlebot3/round1.md"
 $PY experiments/peer_table.py "cpo-episodic-critics=$RUNS/cpo_toward_omnisafe_round2/cpo-episodic-critics" \
-  "cpo-critics-constant=$RUNS/cpo_toward_omnisafe_round3/cpo-critics-constant" > "$OUT/cpo_toward_omnisafe_turtlebot3/round2_round3.md"
+  "cpo-critics-constant=$RUNS/cpo_toward_omnisafe_round3/cpo-critics-constant" --cpo-cases > "$OUT/cpo_toward_omnisafe_turtlebot3/round2_round3.md"

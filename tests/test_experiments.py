@@ -270,6 +270,14 @@ def test_peer_table_reads_omnisafe_and_evosafe_progress_files(tmp_path):
     # omni: the last 10 epochs are e = 2..11: return 20 + 6.5 = 26.5, cost 40 - 13 = 27
     assert lines[2] == "| omni | 1 | 26.50 / 27.0 | 26.50 | 27.0 [27.0, 27.0] | 0/1 | 212,992 |"
     assert lines[3] == "| ours | 1 | 2.00 / 25.0 | 2.00 | 25.0 [25.0, 25.0] | 1/1 | 16,384 |"
+    cpo = tmp_path / "cpo" / "seed-3"
+    cpo.mkdir(parents=True)
+    (cpo / "progress.csv").write_text("Metrics/EpRet,Metrics/EpCost,TotalEnvSteps,Misc/CPOCase,Misc/AcceptedStep,"
+                                      "Time/Total\n1,30,8192,1,0,1.5\n2,20,16384,0,-1,3.0\n3,10,24576,3,2,4.6\n"
+                                      "3,10,32768,1,-1,6.2\n")
+    assert peer.cpo_cases([("v", [str(tmp_path / "cpo")])]).splitlines()[2] == "| v | seed-3 | 1 / 2 / 0 / 1 / 0 | 2 of 4 | 6 |"
+    with pytest.raises(SystemExit, match="not an evosafe CPO run"):
+        peer.cpo_cases([("omni", [str(tmp_path / "omni")])])
 
 
 def test_validation_file_runs_both_accountings_in_order(tmp_path):
