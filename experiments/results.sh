@@ -87,3 +87,11 @@ $PY experiments/peer_table.py $(for v in cpo cpo-episodic cpo-kl-mean cpo-solver
   cpo-batch cpo-omnisafe-like; do echo "$v=$RUNS/cpo_toward_omnisafe/$v"; done) --cpo-cases > "$OUT/cpo_toward_omnisafe_turtlebot3/round1.md"
 $PY experiments/peer_table.py "cpo-episodic-critics=$RUNS/cpo_toward_omnisafe_round2/cpo-episodic-critics" \
   "cpo-critics-constant=$RUNS/cpo_toward_omnisafe_round3/cpo-critics-constant" --cpo-cases > "$OUT/cpo_toward_omnisafe_turtlebot3/round2_round3.md"
+$EVO sweep experiments/ipo_toward_omnisafe_turtlebot3.yaml --workers 1 --out "$RUNS/ipo_toward_omnisafe"
+P="$OUT/omnisafe_peer_turtlebot3"
+$PY experiments/peer_table.py "OmniSafe IPO=$P/IPO-16384x16-s0,$P/IPO-16384x16-s1" \
+  "ipo-normalize=$RUNS/cpo_toward_omnisafe_round2/ipo-normalize" "ipo-window=$RUNS/ipo_toward_omnisafe/ipo-window" \
+  "ipo-epoch=$RUNS/ipo_toward_omnisafe/ipo-epoch" "ipo-window-epoch=$RUNS/cpo_toward_omnisafe_round2/ipo-window-epoch" \
+  "OmniSafe PPOLag=$P/PPOLag-16384x16-s0,$P/PPOLag-16384x16-s1" \
+  "ppo-lag (the study's runs)=$RUNS/turtlebot3/ppo-lag/TurtleBot3Nav-v0/seed-0,$RUNS/turtlebot3/ppo-lag/TurtleBot3Nav-v0/seed-1" \
+  > "$OUT/cpo_toward_omnisafe_turtlebot3/ipo_toward_omnisafe.md"
