@@ -263,8 +263,8 @@ ENV_PRESETS = {
 
 # Algorithm-dependent defaults, applied where the user did not set the field, before (so over)
 # the task's preset. CPO's critics (its batch_size is only theirs: the policy takes one
-# trust-region step over the whole epoch) are regressed with OmniSafe's CPO.yaml settings, which
-# issue #17 found decide most of CPO's distance from the limit on TurtleBot3Nav-v0.
+# trust-region step over the whole epoch) are regressed with OmniSafe's CPO.yaml settings: with
+# episodic c they brought CPO to OmniSafe's level on TurtleBot3Nav-v0 (issue #17, seeds 0-1).
 ALGO_PRESETS = {
     "cpo": {"critic_lr": 0.001, "batch_size": 128},
 }
