@@ -61,6 +61,7 @@ def test_an_old_cpo_run_keeps_its_trust_region(old_runs):
     assert cfg.cpo_trust_region == 0.01 and cfg.target_kl == 0.01
     # trained before cpo_constraint existed, i.e. per-step, which is no longer the default
     assert "cpo_constraint" not in text and cfg.cpo_constraint == "per-step"
+    assert "constraint_estimate" not in text and cfg.constraint_estimate == "rollout"
     assert make_config({"algo": "cpo"}).cpo_constraint == "episodic"
     r = evosafe.train(resume=run, steps=256 * 4)
     assert r.env_steps == 256 * 4
@@ -90,3 +91,18 @@ def test_cpo_has_its_own_critic_settings_over_the_task_preset():
     assert saved_config(saved).to_dict() == saved
     del saved["cpo_constraint"]
     assert saved_config(saved).cpo_constraint == "per-step" and make_config(saved).cpo_constraint == "episodic"
+
+
+def test_ipo_takes_the_window_and_the_epoch_scope_but_a_saved_run_keeps_its_own():
+    ipo, lag = make_config({"algo": "ipo"}), make_config({"algo": "ppo-lag"})
+    assert (ipo.constraint_estimate, ipo.adv_norm_scope) == ("window", "epoch")
+    assert (lag.constraint_estimate, lag.adv_norm_scope) == ("rollout", "minibatch")  # only IPO's changed
+    assert make_config({"algo": "ipo", "constraint_estimate": "rollout"}).constraint_estimate == "rollout"
+    assert make_config({"algo": "ipo", "adv_norm_scope": "minibatch"}).constraint_estimate == "window"
+    # an IPO run saved before the two options existed was trained with the rollout's J_C, per minibatch
+    saved = make_config({"algo": "ipo"}).to_dict()
+    assert saved_config(saved).to_dict() == saved
+    del saved["constraint_estimate"], saved["adv_norm_scope"]
+    old = saved_config(saved)
+    assert (old.constraint_estimate, old.adv_norm_scope) == ("rollout", "minibatch")
+    assert make_config(saved).constraint_estimate == "window"

@@ -265,14 +265,17 @@ ENV_PRESETS = {
 # the task's preset. CPO's critics (its batch_size is only theirs: the policy takes one
 # trust-region step over the whole epoch) are regressed with OmniSafe's CPO.yaml settings: with
 # episodic c they brought CPO to OmniSafe's level on TurtleBot3Nav-v0 (issue #17, seeds 0-1).
+# IPO takes J_C from OmniSafe's logger window and standardises A_R / centres A_C once over the
+# epoch (OmniSafe's buffer): the two together brought IPO from 71.8 to 29.8 on seeds 0-1 (#17).
 ALGO_PRESETS = {
     "cpo": {"critic_lr": 0.001, "batch_size": 128},
+    "ipo": {"constraint_estimate": "window", "adv_norm_scope": "epoch"},
 }
 
 # Defaults that changed after runs were saved without the option: a saved run configuration (its
 # config.yaml, its checkpoint's) that lacks one of these keys was trained with the value here,
 # the default of its time (see :func:`saved_config`).
-SAVED_RUN_DEFAULTS = {"cpo_constraint": "per-step"}
+SAVED_RUN_DEFAULTS = {"cpo_constraint": "per-step", "constraint_estimate": "rollout", "adv_norm_scope": "minibatch"}
 
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 _DEFAULTS = TrainConfig()

@@ -6,6 +6,13 @@ default 0.01): negligible far inside the constraint, growing as J_C approaches t
 penalty is capped at ``ipo_penalty_max`` (default 1.0) and held at the cap while the constraint
 is violated (where the barrier is undefined). The surrogate maximises
 ``(A_R - penalty * A_C) / (1 + penalty)``.
+
+J_C is the mean cost of the last ``log_window`` finished episodes (``constraint_estimate:
+window``) and the advantages are standardised (A_C only centred) once over the epoch
+(``adv_norm_scope: epoch``), as OmniSafe 0.5.0's logger and buffer do: the ``ipo`` entry of
+``ALGO_PRESETS``. With the latest rollout's episodes and per-minibatch standardisation (the
+default before issue #17, and what a run saved before the options existed keeps), IPO sat near
+three times its limit on TurtleBot3Nav-v0; see docs/results/README.md.
 """
 
 from __future__ import annotations
