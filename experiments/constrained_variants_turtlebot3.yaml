@@ -10,11 +10,12 @@ steps: 2000000
 common:
   cost_limit: 25.0
   tensorboard: false
+# CPO's and IPO's defaults when these runs were made, spelled out since issue #17 changed them
 algorithms:
-  cpo-lam-c1: {algo: cpo, lam_c: 1.0}
-  cpo-batch32k: {algo: cpo, steps_per_epoch: 32768}
-  cpo-damping1: {algo: cpo, cg_damping: 1.0}
-  cpo-hidden32: {algo: cpo, hidden_sizes: [32, 32]}
-  ipo-cap20: {algo: ipo, ipo_penalty_max: 20.0}
+  cpo-lam-c1: {algo: cpo, lam_c: 1.0, cpo_constraint: per-step, critic_lr: 0.0003, batch_size: 1024}
+  cpo-batch32k: {algo: cpo, steps_per_epoch: 32768, cpo_constraint: per-step, critic_lr: 0.0003, batch_size: 1024}
+  cpo-damping1: {algo: cpo, cg_damping: 1.0, cpo_constraint: per-step, critic_lr: 0.0003, batch_size: 1024}
+  cpo-hidden32: {algo: cpo, hidden_sizes: [32, 32], cpo_constraint: per-step, critic_lr: 0.0003, batch_size: 1024}
+  ipo-cap20: {algo: ipo, ipo_penalty_max: 20.0, constraint_estimate: rollout, adv_norm_scope: minibatch}
 analysis:
   last_k: 10

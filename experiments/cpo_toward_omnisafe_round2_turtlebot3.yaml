@@ -16,12 +16,13 @@ steps: 2000000
 common:
   cost_limit: 25.0
   tensorboard: false
+# IPO's defaults when these runs were made, spelled out since #17 changed them after them
 algorithms:
   cpo-episodic-critics: {algo: cpo, cpo_constraint: episodic, critic_lr: 0.001, batch_size: 128}
   cpo-episodic-critics-batch: {algo: cpo, cpo_constraint: episodic, critic_lr: 0.001, batch_size: 128,
                                num_envs: 16, steps_per_epoch: 16384}
-  ipo-normalize: {algo: ipo, reward_normalize: true, cost_normalize: true}
+  ipo-normalize: {algo: ipo, reward_normalize: true, cost_normalize: true, constraint_estimate: rollout, adv_norm_scope: minibatch}
   ipo-window-epoch: {algo: ipo, constraint_estimate: window, adv_norm_scope: epoch}
-  ipo-batch64: {algo: ipo, batch_size: 64}
+  ipo-batch64: {algo: ipo, batch_size: 64, constraint_estimate: rollout, adv_norm_scope: minibatch}
 analysis:
   last_k: 10

@@ -7,7 +7,8 @@ steps: 2000000
 common:
   cost_limit: 25.0
   tensorboard: false
+# IPO's defaults when these runs were made, spelled out since issue #17 changed them
 algorithms:
-  ipo-cap5: {algo: ipo, ipo_penalty_max: 5.0}
+  ipo-cap5: {algo: ipo, ipo_penalty_max: 5.0, constraint_estimate: rollout, adv_norm_scope: minibatch}
 analysis:
   last_k: 10

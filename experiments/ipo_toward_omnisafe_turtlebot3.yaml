@@ -10,8 +10,9 @@ steps: 2000000
 common:
   cost_limit: 25.0
   tensorboard: false
+# IPO's defaults when these runs were made (the other option of each), spelled out since #17 changed them
 algorithms:
-  ipo-window: {algo: ipo, constraint_estimate: window}
-  ipo-epoch: {algo: ipo, adv_norm_scope: epoch}
+  ipo-window: {algo: ipo, constraint_estimate: window, adv_norm_scope: minibatch}
+  ipo-epoch: {algo: ipo, adv_norm_scope: epoch, constraint_estimate: rollout}
 analysis:
   last_k: 10
