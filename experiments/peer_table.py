@@ -68,19 +68,24 @@ def table(groups: list[tuple[str, list[str]]], last_k: int, limit: float) -> str
 
 
 def cpo_cases(groups: list[tuple[str, list[str]]]) -> str:
-    """For evosafe CPO runs: each run's epochs in each case of the step (``Misc/CPOCase``), the
-    epochs where the line search kept no fraction of the step (``Misc/AcceptedStep`` -1), and its
-    training time (``Time/Total`` of the last epoch)."""
+    """For CPO runs, evosafe's or OmniSafe's: each run's epochs in each case of the step
+    (``Misc/CPOCase``; OmniSafe's ``Misc/OptimCase`` numbers the cases alike), the epochs where
+    the line search kept no fraction of the step (``Misc/AcceptedStep`` -1; OmniSafe's
+    ``Misc/AcceptanceStep`` 0), and its training time (``Time/Total`` of the last epoch)."""
     lines = ["| runs | run | epochs in case 0 / 1 / 2 / 3 / 4 | line search rejected the step | training time (s) |",
              "|---|---|---|---:|---:|"]
     for label, paths in groups:
         for f in (f for p in paths for f in progress_files(p)):
             with open(f, newline="", encoding="utf-8") as fh:
                 rows = list(csv.DictReader(fh))
-            if not rows or "Misc/CPOCase" not in rows[0]:
-                raise SystemExit(f"peer_table: {f} is not an evosafe CPO run (no Misc/CPOCase column)")
-            cases = [int(float(r["Misc/CPOCase"])) for r in rows]
-            rejected = sum(int(float(r["Misc/AcceptedStep"])) == -1 for r in rows)
+            if rows and "Misc/CPOCase" in rows[0]:  # evosafe
+                case_key, accept_key, rejected_value = "Misc/CPOCase", "Misc/AcceptedStep", -1
+            elif rows and "Misc/OptimCase" in rows[0] and "Misc/AcceptanceStep" in rows[0]:  # OmniSafe
+                case_key, accept_key, rejected_value = "Misc/OptimCase", "Misc/AcceptanceStep", 0
+            else:
+                raise SystemExit(f"peer_table: {f} is not a CPO run (no Misc/CPOCase or Misc/OptimCase column)")
+            cases = [int(float(r[case_key])) for r in rows]
+            rejected = sum(int(float(r[accept_key])) == rejected_value for r in rows)
             run = os.path.basename(os.path.dirname(f))
             lines.append(f"| {label} | {run} | {' / '.join(str(cases.count(k)) for k in range(5))} | "
                          f"{rejected} of {len(rows)} | {float(rows[-1]['Time/Total']):.0f} |")
@@ -92,7 +97,7 @@ def main(argv=None) -> int:
     p.add_argument("groups", nargs="+", metavar="LABEL=PATH[,PATH...]")
     p.add_argument("--last-k", type=int, default=10, help="epochs averaged at convergence (default 10)")
     p.add_argument("--limit", type=float, default=25.0, help="the cost limit (default 25)")
-    p.add_argument("--cpo-cases", action="store_true", help="also print each evosafe CPO run's cases, rejected "
+    p.add_argument("--cpo-cases", action="store_true", help="also print each CPO run's cases (evosafe's or OmniSafe's), rejected "
                    "line searches and training time")
     args = p.parse_args(argv)
     groups = []

@@ -276,8 +276,14 @@ def test_peer_table_reads_omnisafe_and_evosafe_progress_files(tmp_path):
                                       "Time/Total\n1,30,8192,1,0,1.5\n2,20,16384,0,-1,3.0\n3,10,24576,3,2,4.6\n"
                                       "3,10,32768,1,-1,6.2\n")
     assert peer.cpo_cases([("v", [str(tmp_path / "cpo")])]).splitlines()[2] == "| v | seed-3 | 1 / 2 / 0 / 1 / 0 | 2 of 4 | 6 |"
-    with pytest.raises(SystemExit, match="not an evosafe CPO run"):
-        peer.cpo_cases([("omni", [str(tmp_path / "omni")])])
+    with pytest.raises(SystemExit, match="not a CPO run"):
+        peer.cpo_cases([("omni", [str(tmp_path / "omni")])])  # no AcceptanceStep: not what OmniSafe's CPO logs
+    ocpo = tmp_path / "ocpo" / "CPO-{TurtleBot3Nav-v0}" / "seed-001-2026"
+    ocpo.mkdir(parents=True)
+    (ocpo / "progress.csv").write_text("Metrics/EpRet,Metrics/EpCost,TotalEnvSteps,Misc/OptimCase,Misc/AcceptanceStep,"
+                                       "Time/Total\n1,30,16384,0,1,10.2\n2,20,32768,3,0,20.9\n3,10,49152,3,2,31.6\n")
+    assert peer.cpo_cases([("o", [str(tmp_path / "ocpo")])]).splitlines()[2] == \
+        "| o | seed-001-2026 | 1 / 0 / 0 / 2 / 0 | 1 of 3 | 32 |"
 
 
 def test_validation_file_runs_both_accountings_in_order(tmp_path):
