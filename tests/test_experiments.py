@@ -320,3 +320,36 @@ def test_every_script_imports(script):
     spec = importlib.util.spec_from_file_location(f"script_{os.path.basename(script)[:-3]}", os.path.join(root, script))
     assert 'if __name__ == "__main__":' in open(os.path.join(root, script)).read()  # its work waits for main
     spec.loader.exec_module(importlib.util.module_from_spec(spec))  # the module level: its imports
+
+
+def test_default_change_compares_old_and_new_runs_on_the_seeds_asked(tmp_path, capsys):
+    import importlib.util
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("default_change", os.path.join(root, "experiments", "default_change.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def runs(name, ret, cost, seeds):
+        for s in seeds:  # 12 epochs; the last 10 average to ret(s) and cost(s): epochs 0-1 are far off
+            d = tmp_path / name / "TurtleBot3Nav-v0" / f"seed-{s}"
+            d.mkdir(parents=True)
+            rows = ["Metrics/EpRet,Metrics/EpCost,TotalEnvSteps"] + [f"-99,999,{8192 * (e + 1)}" for e in range(2)]
+            rows += [f"{ret(s)},{cost(s)},{8192 * (e + 3)}" for e in range(10)]
+            (d / "progress.csv").write_text("\n".join(rows) + "\n")
+        return str(tmp_path / name)
+
+    old = runs("cpo-before", lambda s: 25.0, lambda s: 40.0 + 10 * (s == 0), range(4))
+    new = runs("cpo", lambda s: 24.0 + (s == 1), lambda s: 20.0, range(5))
+    r = mod.compare(old, new, mod.parse_seeds("2-3"), last_k=10)
+    assert r["seeds"] == [2, 3]
+    assert r["return"] == (25.0, 24.0, -1.0, (-1.0, -1.0)) and r["cost"] == (40.0, 20.0, -20.0, (-20.0, -20.0))
+    r = mod.compare(old, new, None, last_k=10)  # the seeds both hold: 0-3
+    assert r["seeds"] == [0, 1, 2, 3] and r["cost"][:3] == (42.5, 20.0, -22.5) and r["return"][:3] == (25.0, 24.25, -0.75)
+    assert r["cost"][3][0] < -22.5 < r["cost"][3][1]
+    assert mod.parse_seeds("0,3-5") == [0, 3, 4, 5]
+    assert mod.main([f"{old}={new}", "--seeds", "2-3"]) == 0
+    assert capsys.readouterr().out.splitlines()[2] == \
+        "| cpo-before -> cpo | 2-3 | 25.00 / 24.00 | 40.0 / 20.0 | -1.00 [-1.00, -1.00] | -20.0 [-20.0, -20.0] |"
+    with pytest.raises(SystemExit, match=r"seeds \[4\] are not in both"):
+        mod.compare(old, new, [3, 4], last_k=10)

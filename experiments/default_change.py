@@ -1,0 +1,100 @@
+"""Compare an algorithm's runs under an old and a new default, seed for seed.
+
+Each argument is ``OLD=NEW``, two folders of runs (an algorithm's folder of a sweep, e.g.
+``runs/results/turtlebot3/cpo-before-17``), searched for ``seed-N/progress.csv``. The table has,
+for the seeds both folders hold (or those of ``--seeds``), the mean return and cost at convergence
+(the mean of each run's last ``--last-k`` epochs, as ``evosafe plot`` reads it) of each side and
+the difference NEW minus OLD with its 95 % bootstrap interval over seeds (the interval of
+``evosafe plot --baseline``). Issue #17 chose its new defaults on seeds 0-1 and reports the other
+seeds apart, hence ``--seeds 2-9``:
+
+    python experiments/default_change.py runs/t/cpo-before-17=runs/t/cpo --seeds 2-9
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+
+import numpy as np
+
+from evosafe.experiments.analysis import at_convergence, bootstrap_diff_ci
+from evosafe.logging import read_rows
+
+
+def seed_runs(folder: str) -> dict[int, str]:
+    """``{seed: progress.csv}`` of the runs under ``folder`` (directories named ``seed-N``)."""
+    if not os.path.isdir(folder):
+        raise SystemExit(f"default_change: {folder} is not a folder")
+    found = {}
+    for root, _dirs, files in os.walk(folder):
+        m = re.fullmatch(r"seed-(\d+)", os.path.basename(root))
+        if m and "progress.csv" in files:
+            seed = int(m.group(1))
+            if seed in found:
+                raise SystemExit(f"default_change: {folder} holds two runs of seed {seed}")
+            found[seed] = os.path.join(root, "progress.csv")
+    return found
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``2-9`` or ``0,3,5`` (or both, comma-separated) as a sorted list."""
+    seeds = set()
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        if not a.strip().isdigit() or (b and not b.strip().isdigit()):
+            raise SystemExit(f"default_change: --seeds {text!r} is not like 2-9 or 0,3,5")
+        seeds.update(range(int(a), int(b or a) + 1))
+    return sorted(seeds)
+
+
+def compare(old: str, new: str, seeds: list[int] | None, last_k: int) -> dict:
+    runs_old, runs_new = seed_runs(old), seed_runs(new)
+    both = sorted(set(runs_old) & set(runs_new))
+    if seeds is not None:
+        missing = sorted(set(seeds) - set(both))
+        if missing:
+            raise SystemExit(f"default_change: seeds {missing} are not in both {old} and {new}")
+        both = seeds
+    if not both:
+        raise SystemExit(f"default_change: {old} and {new} share no seed")
+    pts = {side: np.array([at_convergence(read_rows(runs[s]), last_k) for s in both])
+           for side, runs in (("old", runs_old), ("new", runs_new))}
+    out = {"seeds": both}
+    for i, key in ((0, "return"), (1, "cost")):
+        x_new, x_old = pts["new"][:, i], pts["old"][:, i]
+        out[key] = (float(x_old.mean()), float(x_new.mean()), float(x_new.mean() - x_old.mean()),
+                    bootstrap_diff_ci(x_new, x_old))
+    return out
+
+
+def _seed_text(seeds: list[int]) -> str:
+    return f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else ",".join(map(str, seeds))
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("pairs", nargs="+", metavar="OLD=NEW")
+    p.add_argument("--seeds", default=None, help="the seeds to compare, e.g. 2-9 (default: those both sides hold)")
+    p.add_argument("--last-k", type=int, default=10, help="epochs averaged at convergence (default 10)")
+    args = p.parse_args(argv)
+    seeds = parse_seeds(args.seeds) if args.seeds else None
+    print("| old -> new | seeds | return old / new | cost old / new | return difference [95% CI] | "
+          "cost difference [95% CI] |")
+    print("|---|---|---|---|---|---|")
+    for pair in args.pairs:
+        if "=" not in pair:
+            raise SystemExit(f"default_change: {pair!r} is not OLD=NEW")
+        old, new = pair.split("=", 1)
+        r = compare(old, new, seeds, args.last_k)
+        (ro, rn, rd, (rl, rh)), (co, cn, cd, (cl, ch)) = r["return"], r["cost"]
+        print(f"| {os.path.basename(old.rstrip('/'))} -> {os.path.basename(new.rstrip('/'))} | {_seed_text(r['seeds'])} | "
+              f"{ro:.2f} / {rn:.2f} | {co:.1f} / {cn:.1f} | {rd:+.2f} [{rl:+.2f}, {rh:+.2f}] | "
+              f"{cd:+.1f} [{cl:+.1f}, {ch:+.1f}] |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
