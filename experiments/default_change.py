@@ -5,7 +5,8 @@ Each argument is ``OLD=NEW``, two folders of runs (an algorithm's folder of a sw
 for the seeds both folders hold (or those of ``--seeds``), the mean return and cost at convergence
 (the mean of each run's last ``--last-k`` epochs, as ``evosafe plot`` reads it) of each side and
 the difference NEW minus OLD with its 95 % bootstrap interval over seeds (the interval of
-``evosafe plot --baseline``). Issue #17 chose its new defaults on seeds 0-1 and reports the other
+``evosafe plot --baseline``), and the fewest env steps any of the runs reached (a run still
+training shows there). Issue #17 chose its new defaults on seeds 0-1 and reports the other
 seeds apart, hence ``--seeds 2-9``:
 
     python experiments/default_change.py runs/t/cpo-before-17=runs/t/cpo --seeds 2-9
@@ -60,9 +61,10 @@ def compare(old: str, new: str, seeds: list[int] | None, last_k: int) -> dict:
         both = seeds
     if not both:
         raise SystemExit(f"default_change: {old} and {new} share no seed")
-    pts = {side: np.array([at_convergence(read_rows(runs[s]), last_k) for s in both])
-           for side, runs in (("old", runs_old), ("new", runs_new))}
-    out = {"seeds": both}
+    rows = {side: [read_rows(runs[s]) for s in both] for side, runs in (("old", runs_old), ("new", runs_new))}
+    pts = {side: np.array([at_convergence(r, last_k) for r in rs]) for side, rs in rows.items()}
+    # the fewest env steps any of the runs reached: a run still training shows here
+    out = {"seeds": both, "steps": min(int(float(r[-1]["TotalEnvSteps"])) for rs in rows.values() for r in rs)}
     for i, key in ((0, "return"), (1, "cost")):
         x_new, x_old = pts["new"][:, i], pts["old"][:, i]
         out[key] = (float(x_old.mean()), float(x_new.mean()), float(x_new.mean() - x_old.mean()),
@@ -82,8 +84,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     seeds = parse_seeds(args.seeds) if args.seeds else None
     print("| old -> new | seeds | return old / new | cost old / new | return difference [95% CI] | "
-          "cost difference [95% CI] |")
-    print("|---|---|---|---|---|---|")
+          "cost difference [95% CI] | env steps (fewest) |")
+    print("|---|---|---|---|---|---|---:|")
     for pair in args.pairs:
         if "=" not in pair:
             raise SystemExit(f"default_change: {pair!r} is not OLD=NEW")
@@ -92,7 +94,7 @@ def main(argv=None) -> int:
         (ro, rn, rd, (rl, rh)), (co, cn, cd, (cl, ch)) = r["return"], r["cost"]
         print(f"| {os.path.basename(old.rstrip('/'))} -> {os.path.basename(new.rstrip('/'))} | {_seed_text(r['seeds'])} | "
               f"{ro:.2f} / {rn:.2f} | {co:.1f} / {cn:.1f} | {rd:+.2f} [{rl:+.2f}, {rh:+.2f}] | "
-              f"{cd:+.1f} [{cl:+.1f}, {ch:+.1f}] |")
+              f"{cd:+.1f} [{cl:+.1f}, {ch:+.1f}] | {r['steps']:,} |")
     return 0
 
 

@@ -342,7 +342,7 @@ def test_default_change_compares_old_and_new_runs_on_the_seeds_asked(tmp_path, c
     old = runs("cpo-before", lambda s: 25.0, lambda s: 40.0 + 10 * (s == 0), range(4))
     new = runs("cpo", lambda s: 24.0 + (s == 1), lambda s: 20.0, range(5))
     r = mod.compare(old, new, mod.parse_seeds("2-3"), last_k=10)
-    assert r["seeds"] == [2, 3]
+    assert r["seeds"] == [2, 3] and r["steps"] == 8192 * 12
     assert r["return"] == (25.0, 24.0, -1.0, (-1.0, -1.0)) and r["cost"] == (40.0, 20.0, -20.0, (-20.0, -20.0))
     r = mod.compare(old, new, None, last_k=10)  # the seeds both hold: 0-3
     assert r["seeds"] == [0, 1, 2, 3] and r["cost"][:3] == (42.5, 20.0, -22.5) and r["return"][:3] == (25.0, 24.25, -0.75)
@@ -350,6 +350,6 @@ def test_default_change_compares_old_and_new_runs_on_the_seeds_asked(tmp_path, c
     assert mod.parse_seeds("0,3-5") == [0, 3, 4, 5]
     assert mod.main([f"{old}={new}", "--seeds", "2-3"]) == 0
     assert capsys.readouterr().out.splitlines()[2] == \
-        "| cpo-before -> cpo | 2-3 | 25.00 / 24.00 | 40.0 / 20.0 | -1.00 [-1.00, -1.00] | -20.0 [-20.0, -20.0] |"
+        "| cpo-before -> cpo | 2-3 | 25.00 / 24.00 | 40.0 / 20.0 | -1.00 [-1.00, -1.00] | -20.0 [-20.0, -20.0] | 98,304 |"
     with pytest.raises(SystemExit, match=r"seeds \[4\] are not in both"):
         mod.compare(old, new, [3, 4], last_k=10)
