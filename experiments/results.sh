@@ -95,3 +95,23 @@ $PY experiments/peer_table.py "OmniSafe IPO=$P/IPO-16384x16-s0,$P/IPO-16384x16-s
   "OmniSafe PPOLag=$P/PPOLag-16384x16-s0,$P/PPOLag-16384x16-s1" \
   "ppo-lag (the study's runs)=$RUNS/turtlebot3/ppo-lag/TurtleBot3Nav-v0/seed-0,$RUNS/turtlebot3/ppo-lag/TurtleBot3Nav-v0/seed-1" \
   > "$OUT/cpo_toward_omnisafe_turtlebot3/ipo_toward_omnisafe.md"
+
+# issue #17, session 4: the study's CPO and IPO rows with the new defaults (paper_turtlebot3.yaml into
+# the study's folder; a folder that already holds finished cpo/ipo runs from before #17 keeps them:
+# move them aside first), the same rows with the old defaults spelled out, Lagrangian PPO with
+# IPO's window + epoch scope on ten seeds, and the seed-for-seed tables (seeds 0-9 and the held-out 2-9)
+$EVO sweep experiments/paper_turtlebot3.yaml --out "$RUNS/turtlebot3"
+$EVO sweep experiments/paper_before_17_turtlebot3.yaml --out "$RUNS/turtlebot3"
+$EVO sweep experiments/ppo_lag_epoch_ten_turtlebot3.yaml --out "$RUNS/ppo_lag_epoch"
+$EVO plot "$RUNS/turtlebot3" --algos ppo,sm-ppo,ppo-lag,cpo,ipo --out "$OUT/turtlebot3"
+T="$RUNS/turtlebot3"
+for s in 0-9 2-9; do
+  $PY experiments/default_change.py "$T/cpo-before-17=$T/cpo" "$T/ipo-before-17=$T/ipo" \
+    "$T/ppo-lag=$RUNS/ppo_lag_epoch/ppo-lag-window-epoch" --seeds $s
+done > "$OUT/cpo_toward_omnisafe_turtlebot3/ten_seeds.md"
+$PY experiments/peer_table.py "cpo=$T/cpo" "cpo-before-17=$T/cpo-before-17" "ipo=$T/ipo" "ipo-before-17=$T/ipo-before-17" \
+  "ppo-lag=$T/ppo-lag" "ppo-lag-window-epoch=$RUNS/ppo_lag_epoch/ppo-lag-window-epoch" \
+  >> "$OUT/cpo_toward_omnisafe_turtlebot3/ten_seeds.md"
+# the peer's CPO on seeds 2-3 as well (run_omnisafe.py CPO 2000000 16384 16 SEED DIR, as above)
+$PY experiments/peer_table.py "OmniSafe CPO=$P/CPO-16384x16-s0,$P/CPO-16384x16-s1,$P/CPO-16384x16-s2,$P/CPO-16384x16-s3" \
+  "cpo=$T/cpo" --cpo-cases >> "$OUT/cpo_toward_omnisafe_turtlebot3/ten_seeds.md"

@@ -264,9 +264,12 @@ ENV_PRESETS = {
 # Algorithm-dependent defaults, applied where the user did not set the field, before (so over)
 # the task's preset. CPO's critics (its batch_size is only theirs: the policy takes one
 # trust-region step over the whole epoch) are regressed with OmniSafe's CPO.yaml settings: with
-# episodic c they brought CPO to OmniSafe's level on TurtleBot3Nav-v0 (issue #17, seeds 0-1).
+# episodic c they brought CPO to OmniSafe's level on TurtleBot3Nav-v0 (issue #17, seeds 0-1;
+# over ten seeds 71.8 -> 38.8, still above the limit of 25).
 # IPO takes J_C from OmniSafe's logger window and standardises A_R / centres A_C once over the
-# epoch (OmniSafe's buffer): the two together brought IPO from 71.8 to 29.8 on seeds 0-1 (#17).
+# epoch (OmniSafe's buffer): the two together brought IPO from 71.8 to 29.8 on seeds 0-1 (#17;
+# over ten seeds 77.3 -> 52.1 at 2.6 less return). Lagrangian PPO keeps its defaults: the same
+# change did not pass its held-out test there.
 ALGO_PRESETS = {
     "cpo": {"critic_lr": 0.001, "batch_size": 128},
     "ipo": {"constraint_estimate": "window", "adv_norm_scope": "epoch"},

@@ -28,8 +28,8 @@ same ``b``. Then ``c^2 / s`` dwarfs ``2 delta`` whenever ``|J_C - d|`` exceeds `
 and a satisfied one case 3, the reward's natural step: CPO alternates between the two instead of
 trading reward against a predicted cost change. On TurtleBot3Nav-v0, with OmniSafe's critic
 settings (the ``cpo`` entry of ``ALGO_PRESETS``), it brought CPO from about three times its limit
-to OmniSafe's CPO's level on seeds 0-1 (``docs/results/README.md``, "Our CPO against OmniSafe's";
-the ten-seed check is pending).
+to OmniSafe's CPO's level on seeds 0-1, and to 1.6 times it over ten seeds (71.8 -> 38.8; 2 of 10
+seeds under; ``docs/results/README.md``, "The ten-seed rows with the new defaults").
 
 A backtracking line search (factor ``line_search_decay``, up to ``line_search_steps``) then takes
 the largest fraction of the step that keeps the mean KL within ``cpo_trust_region``, does not lower the

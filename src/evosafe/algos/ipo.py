@@ -12,7 +12,8 @@ window``) and the advantages are standardised (A_C only centred) once over the e
 (``adv_norm_scope: epoch``), as OmniSafe 0.5.0's logger and buffer do: the ``ipo`` entry of
 ``ALGO_PRESETS``. With the latest rollout's episodes and per-minibatch standardisation (the
 default before issue #17, and what a run saved before the options existed keeps), IPO sat near
-three times its limit on TurtleBot3Nav-v0; see docs/results/README.md.
+three times its limit on TurtleBot3Nav-v0 (77.3 over ten seeds); with them it ends at 52.1, 2.6 lower
+in return; see docs/results/README.md.
 """
 
 from __future__ import annotations
