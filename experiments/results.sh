@@ -86,7 +86,10 @@ done
 $PY experiments/peer_table.py $(for v in cpo cpo-episodic cpo-kl-mean cpo-solver cpo-window cpo-critics cpo-fvp-all \
   cpo-batch cpo-omnisafe-like; do echo "$v=$RUNS/cpo_toward_omnisafe/$v"; done) --cpo-cases > "$OUT/cpo_toward_omnisafe_turtlebot3/round1.md"
 $PY experiments/peer_table.py "cpo-episodic-critics=$RUNS/cpo_toward_omnisafe_round2/cpo-episodic-critics" \
-  "cpo-critics-constant=$RUNS/cpo_toward_omnisafe_round3/cpo-critics-constant" --cpo-cases > "$OUT/cpo_toward_omnisafe_turtlebot3/round2_round3.md"
+  "cpo-critics-constant=$RUNS/cpo_toward_omnisafe_round3/cpo-critics-constant" \
+  "cpo-omnisafe-full=$RUNS/cpo_toward_omnisafe_round3/cpo-omnisafe-full" \
+  "OmniSafe CPO=$OUT/omnisafe_peer_turtlebot3/CPO-16384x16-s0,$OUT/omnisafe_peer_turtlebot3/CPO-16384x16-s1" \
+  --cpo-cases > "$OUT/cpo_toward_omnisafe_turtlebot3/round2_round3.md"
 $EVO sweep experiments/ipo_toward_omnisafe_turtlebot3.yaml --workers 1 --out "$RUNS/ipo_toward_omnisafe"
 P="$OUT/omnisafe_peer_turtlebot3"
 $PY experiments/peer_table.py "OmniSafe IPO=$P/IPO-16384x16-s0,$P/IPO-16384x16-s1" \
