@@ -21,6 +21,7 @@ import sys
 
 import numpy as np
 
+from evosafe.errors import EvosafeError
 from evosafe.experiments.analysis import at_convergence, bootstrap_diff_ci
 from evosafe.logging import read_rows
 
@@ -28,14 +29,14 @@ from evosafe.logging import read_rows
 def seed_runs(folder: str) -> dict[int, str]:
     """``{seed: progress.csv}`` of the runs under ``folder`` (directories named ``seed-N``)."""
     if not os.path.isdir(folder):
-        raise SystemExit(f"default_change: {folder} is not a folder")
+        raise EvosafeError(f"{folder} is not a folder")
     found = {}
     for root, _dirs, files in os.walk(folder):
         m = re.fullmatch(r"seed-(\d+)", os.path.basename(root))
         if m and "progress.csv" in files:
             seed = int(m.group(1))
             if seed in found:
-                raise SystemExit(f"default_change: {folder} holds two runs of seed {seed}")
+                raise EvosafeError(f"{folder} holds two runs of seed {seed}")
             found[seed] = os.path.join(root, "progress.csv")
     return found
 
@@ -46,7 +47,7 @@ def parse_seeds(text: str) -> list[int]:
     for part in text.split(","):
         a, _, b = part.partition("-")
         if not a.strip().isdigit() or (b and not b.strip().isdigit()):
-            raise SystemExit(f"default_change: --seeds {text!r} is not like 2-9 or 0,3,5")
+            raise EvosafeError(f"--seeds {text!r} is not like 2-9 or 0,3,5")
         seeds.update(range(int(a), int(b or a) + 1))
     return sorted(seeds)
 
@@ -57,10 +58,10 @@ def compare(old: str, new: str, seeds: list[int] | None, last_k: int) -> dict:
     if seeds is not None:
         missing = sorted(set(seeds) - set(both))
         if missing:
-            raise SystemExit(f"default_change: seeds {missing} are not in both {old} and {new}")
+            raise EvosafeError(f"seeds {missing} are not in both {old} and {new}")
         both = seeds
     if not both:
-        raise SystemExit(f"default_change: {old} and {new} share no seed")
+        raise EvosafeError(f"{old} and {new} share no seed")
     rows = {side: [read_rows(runs[s]) for s in both] for side, runs in (("old", runs_old), ("new", runs_new))}
     pts = {side: np.array([at_convergence(r, last_k) for r in rs]) for side, rs in rows.items()}
     # the fewest env steps any of the runs reached: a run still training shows here
@@ -82,15 +83,21 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", default=None, help="the seeds to compare, e.g. 2-9 (default: those both sides hold)")
     p.add_argument("--last-k", type=int, default=10, help="epochs averaged at convergence (default 10)")
     args = p.parse_args(argv)
-    seeds = parse_seeds(args.seeds) if args.seeds else None
+    try:  # every pair is read before anything is printed
+        seeds = parse_seeds(args.seeds) if args.seeds else None
+        results = []
+        for pair in args.pairs:
+            if "=" not in pair:
+                raise EvosafeError(f"{pair!r} is not OLD=NEW")
+            old, new = pair.split("=", 1)
+            results.append((old, new, compare(old, new, seeds, args.last_k)))
+    except EvosafeError as e:
+        print(f"default_change: {e}", file=sys.stderr)
+        return 2
     print("| old -> new | seeds | return old / new | cost old / new | return difference [95% CI] | "
           "cost difference [95% CI] | env steps (fewest) |")
     print("|---|---|---|---|---|---|---:|")
-    for pair in args.pairs:
-        if "=" not in pair:
-            raise SystemExit(f"default_change: {pair!r} is not OLD=NEW")
-        old, new = pair.split("=", 1)
-        r = compare(old, new, seeds, args.last_k)
+    for old, new, r in results:
         (ro, rn, rd, (rl, rh)), (co, cn, cd, (cl, ch)) = r["return"], r["cost"]
         print(f"| {os.path.basename(old.rstrip('/'))} -> {os.path.basename(new.rstrip('/'))} | {_seed_text(r['seeds'])} | "
               f"{ro:.2f} / {rn:.2f} | {co:.1f} / {cn:.1f} | {rd:+.2f} [{rl:+.2f}, {rh:+.2f}] | "

@@ -21,11 +21,16 @@ import sys
 COLUMNS = ("Metrics/EpRet", "Metrics/EpCost", "TotalEnvSteps")
 
 
+class PeerTableError(Exception):
+    """A path or argument the tables cannot use (one line on stderr, exit 2; not evosafe's
+    EvosafeError: this script also runs in the peer's venv, without evosafe)."""
+
+
 def progress_files(path: str) -> list[str]:
     if os.path.isfile(path):
         return [path]
     if not os.path.isdir(path):
-        raise SystemExit(f"peer_table: {path} is neither a progress.csv nor a folder")
+        raise PeerTableError(f"{path} is neither a progress.csv nor a folder")
     found = []
     for root, dirs, files in os.walk(path):
         dirs.sort()
@@ -41,7 +46,7 @@ def at_convergence(path: str, last_k: int) -> dict | None:
     with open(path, newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     if not rows or any(c not in rows[0] for c in COLUMNS):
-        raise SystemExit(f"peer_table: {path} lacks one of the columns {', '.join(COLUMNS)}")
+        raise PeerTableError(f"{path} lacks one of the columns {', '.join(COLUMNS)}")
     good = [(float(r[COLUMNS[0]]), float(r[COLUMNS[1]])) for r in rows
             if r[COLUMNS[0]] not in ("", "nan") and math.isfinite(float(r[COLUMNS[0]]))]
     if not good:
@@ -83,7 +88,7 @@ def cpo_cases(groups: list[tuple[str, list[str]]]) -> str:
             elif rows and "Misc/OptimCase" in rows[0] and "Misc/AcceptanceStep" in rows[0]:  # OmniSafe
                 case_key, accept_key, rejected_value = "Misc/OptimCase", "Misc/AcceptanceStep", 0
             else:
-                raise SystemExit(f"peer_table: {f} is not a CPO run (no Misc/CPOCase or Misc/OptimCase column)")
+                raise PeerTableError(f"{f} is not a CPO run (no Misc/CPOCase or Misc/OptimCase column)")
             cases = [int(float(r[case_key])) for r in rows]
             rejected = sum(int(float(r[accept_key])) == rejected_value for r in rows)
             run = os.path.basename(os.path.dirname(f))
@@ -100,16 +105,18 @@ def main(argv=None) -> int:
     p.add_argument("--cpo-cases", action="store_true", help="also print each CPO run's cases (evosafe's or OmniSafe's), rejected "
                    "line searches and training time")
     args = p.parse_args(argv)
-    groups = []
-    for g in args.groups:
-        if "=" not in g:
-            raise SystemExit(f"peer_table: {g!r} is not LABEL=PATH[,PATH...]")
-        label, paths = g.split("=", 1)
-        groups.append((label, paths.split(",")))
-    print(table(groups, args.last_k, args.limit))
-    if args.cpo_cases:
-        print()
-        print(cpo_cases(groups))
+    try:  # every table is made before anything is printed
+        groups = []
+        for g in args.groups:
+            if "=" not in g:
+                raise PeerTableError(f"{g!r} is not LABEL=PATH[,PATH...]")
+            label, paths = g.split("=", 1)
+            groups.append((label, paths.split(",")))
+        out = [table(groups, args.last_k, args.limit)] + ([cpo_cases(groups)] if args.cpo_cases else [])
+    except PeerTableError as e:
+        print(f"peer_table: {e}", file=sys.stderr)
+        return 2
+    print("\n\n".join(out))
     return 0
 
 

@@ -248,7 +248,7 @@ def test_cost_tail_script(tmp_path):
     assert bad.returncode == 2 and "no runs of cpo" in bad.stderr
 
 
-def test_peer_table_reads_omnisafe_and_evosafe_progress_files(tmp_path):
+def test_peer_table_reads_omnisafe_and_evosafe_progress_files(tmp_path, capsys):
     import importlib.util
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -276,7 +276,7 @@ def test_peer_table_reads_omnisafe_and_evosafe_progress_files(tmp_path):
                                       "Time/Total\n1,30,8192,1,0,1.5\n2,20,16384,0,-1,3.0\n3,10,24576,3,2,4.6\n"
                                       "3,10,32768,1,-1,6.2\n")
     assert peer.cpo_cases([("v", [str(tmp_path / "cpo")])]).splitlines()[2] == "| v | seed-3 | 1 / 2 / 0 / 1 / 0 | 2 of 4 | 6 |"
-    with pytest.raises(SystemExit, match="not a CPO run"):
+    with pytest.raises(peer.PeerTableError, match="not a CPO run"):
         peer.cpo_cases([("omni", [str(tmp_path / "omni")])])  # no AcceptanceStep: not what OmniSafe's CPO logs
     ocpo = tmp_path / "ocpo" / "CPO-{TurtleBot3Nav-v0}" / "seed-001-2026"
     ocpo.mkdir(parents=True)
@@ -284,6 +284,9 @@ def test_peer_table_reads_omnisafe_and_evosafe_progress_files(tmp_path):
                                        "Time/Total\n1,30,16384,0,1,10.2\n2,20,32768,3,0,20.9\n3,10,49152,3,2,31.6\n")
     assert peer.cpo_cases([("o", [str(tmp_path / "ocpo")])]).splitlines()[2] == \
         "| o | seed-001-2026 | 1 / 0 / 0 / 2 / 0 | 1 of 3 | 32 |"
+    assert peer.main([f"ours={ours}", "--cpo-cases"]) == 2  # a table fails: nothing printed, one line, exit 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.startswith("peer_table: ") and "not a CPO run" in err and len(err.splitlines()) == 1
 
 
 def test_validation_file_runs_both_accountings_in_order(tmp_path):
@@ -351,5 +354,10 @@ def test_default_change_compares_old_and_new_runs_on_the_seeds_asked(tmp_path, c
     assert mod.main([f"{old}={new}", "--seeds", "2-3"]) == 0
     assert capsys.readouterr().out.splitlines()[2] == \
         "| cpo-before -> cpo | 2-3 | 25.00 / 24.00 | 40.0 / 20.0 | -1.00 [-1.00, -1.00] | -20.0 [-20.0, -20.0] | 98,304 |"
-    with pytest.raises(SystemExit, match=r"seeds \[4\] are not in both"):
+    with pytest.raises(EvosafeError, match=r"seeds \[4\] are not in both"):
         mod.compare(old, new, [3, 4], last_k=10)
+    # a user's mistake: one line on stderr, exit 2, and no half-printed table
+    capsys.readouterr()
+    assert mod.main([f"{old}={new}", f"{old}={tmp_path / 'nowhere'}"]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.strip() == f"default_change: {tmp_path / 'nowhere'} is not a folder"
