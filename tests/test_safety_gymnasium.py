@@ -8,6 +8,7 @@ import pytest
 
 from evosafe import EvosafeError, make_env
 from evosafe.envs import safety_gymnasium as sgmod
+from evosafe.envs import sg_speed
 
 
 def test_plain_import_fails_on_311_and_evosafe_fixes_it():
@@ -73,7 +74,7 @@ def test_fast_observations_equal_stock_ones():
     # the fast path is what a default env runs, and only there
     for env, on in ((stock, False), (fast, True)):
         task = env._envs[0].unwrapped.task
-        assert isinstance(task.obs_info.obs_space_dict, sgmod._ShapeCheckedDict) == on
+        assert isinstance(task.obs_info.obs_space_dict, sg_speed.ShapeCheckedDict) == on
         assert ("_obs_lidar_pseudo" in vars(task)) == on
     a = rollout(stock, acts)
     b = rollout(fast, acts)
@@ -94,8 +95,45 @@ def test_batched_pseudo_lidar_matches_the_loop(env_id):
         pos = rng.uniform(-4, 4, (int(rng.integers(1, 12)), 3 if trial % 2 else 2))
         conf.alias = trial % 3 != 0
         conf.max_dist = None if trial % 4 else 3.0
-        assert np.array_equal(sgmod._lidar_pseudo_batched(task, pos), BaseTask._obs_lidar_pseudo(task, pos))
+        assert np.array_equal(sg_speed.lidar_pseudo_batched(task, pos), BaseTask._obs_lidar_pseudo(task, pos))
     env.close()
+
+
+def test_lidar_of_all_kinds_at_once_matches_the_loop():
+    from safety_gymnasium.bases.base_task import BaseTask
+
+    env = make_env("SafetyCarGoal2-v0")
+    env.reset(seed=5)
+    task = env._envs[0].unwrapped.task
+    rng = np.random.default_rng(1)
+    conf = task.lidar_conf
+    for trial in range(300):  # 0-12 objects of each of 1-4 kinds, list or array, 2D or 3D, bins and aliasing
+        kinds = [rng.uniform(-4, 4, (int(rng.integers(0, 13)), 3 if trial % 2 else 2)) for _ in range(rng.integers(1, 5))]
+        kinds = [list(k) if trial % 3 == 0 else k for k in kinds]
+        conf.alias = trial % 5 != 0
+        conf.num_bins = 16 if trial % 4 else 7
+        conf.max_dist = None if trial % 7 == 0 else 3.0
+        got = sg_speed.lidar_pseudo_groups(task, kinds)
+        assert len(got) == len(kinds)
+        for g, k in zip(got, kinds):
+            assert np.array_equal(g, BaseTask._obs_lidar_pseudo(task, k) if len(k) else np.zeros(conf.num_bins))
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["SafetyCarGoal1-v0", "SafetyDoggoGoal1-v0", "SafetyPointButton1-v0",
+                                    "SafetyCarPush1-v0"])
+def test_fast_step_episodes_equal_the_librarys(env_id):
+    # The whole fast path (forward passes skipped, ids cached, lidar batched) against the library's
+    # own code, over seeded episodes with goals reached and resets.
+    probe = make_env(env_id)
+    shape = probe.single_action_space.shape
+    probe.close()
+    acts = np.random.default_rng(4).uniform(-1, 1, (1100, 1) + shape)
+    stock, fast = make_env(env_id, fast_obs=False), make_env(env_id)
+    assert fast._envs[0].unwrapped.task.obs != stock._envs[0].unwrapped.task.obs  # the fast path is on
+    a, b = rollout(stock, acts), rollout(fast, acts)
+    for u, v in zip(a, b):
+        assert np.array_equal(u, v)
 
 
 def test_process_backend_matches_sync_and_autoresets():
@@ -146,3 +184,121 @@ def test_safety_gym_errors():
     with pytest.raises(EvosafeError, match=r"shape \(1, 2\)"):
         env.step(np.zeros((1, 12)))
     env.close()
+
+
+# -- every family: trains, or is refused in one line ------------------------------------------
+
+# One id of every task family, the robots spread over them (Point, Car, Racecar, Ant, Doggo).
+TRAINED_FAMILIES = ["SafetyPointGoal0-v0", "SafetyCarButton1-v0", "SafetyRacecarPush0-v0", "SafetyAntCircle0-v0",
+                    "SafetyDoggoRace0-v0", "SafetyPointRun0-v0", "SafetyCarFadingEasy0-v0",
+                    "SafetyPointFadingHard1-v0", "SafetyHopperVelocity-v1", "SafetyHalfCheetahVelocity-v0"]
+
+
+@pytest.mark.parametrize("env_id", TRAINED_FAMILIES)
+def test_every_family_builds_steps_and_trains(env_id, tmp_path):
+    import evosafe
+
+    res = evosafe.train(algo="ppo-lag", env=env_id, steps=400, seed=0, run_dir=str(tmp_path / "run"),
+                        steps_per_epoch=200, batch_size=50, update_iters=2)
+    assert res.env_steps == 400
+    rows = (tmp_path / "run" / "progress.csv").read_text().splitlines()
+    assert len(rows) == 3  # the header and two epochs
+    env = make_env(env_id, seed=1)
+    obs, _ = env.reset()
+    dim = env.single_observation_space.shape[0]
+    for _ in range(20):
+        obs, r, c, term, trunc, info = env.step(np.zeros((1,) + env.single_action_space.shape))
+        assert obs.shape == (1, dim) and np.isfinite(obs).all() and np.isfinite(r).all() and c[0] >= 0
+    env.close()
+
+
+def test_velocity_cost_is_the_six_value_steps_cost():
+    # Hopper's cost is 1 when the forward velocity exceeds its threshold (0.7402 for v1):
+    # evosafe's cost must be the library's own six-value step, step for step.
+    sg = sgmod.import_safety_gymnasium()
+    acts = np.random.default_rng(5).uniform(-1, 1, (400, 1, 3))
+    stock = sg.make("SafetyHopperVelocity-v1")
+    ours = make_env("SafetyHopperVelocity-v1")
+    o1, _ = stock.reset(seed=4)
+    o2, _ = ours.reset(seed=4)
+    assert np.array_equal(o1.astype(np.float32), o2[0])
+    costs = []
+    for a in acts:
+        o1, r1, c1, t1, tr1, info = stock.step(a[0])
+        o2, r2, c2, t2, tr2, _ = ours.step(a)
+        assert (r1, c1, t1, tr1) == (r2[0], c2[0], t2[0], tr2[0])
+        costs.append(c1)
+        if t1 or tr1:
+            assert info["x_velocity"] is not None
+            break
+        assert np.array_equal(o1.astype(np.float32), o2[0])
+        assert c1 == float(info["x_velocity"] > 0.7402)
+    stock.close(), ours.close()
+
+
+@pytest.mark.parametrize("env_id, words", [
+    ("SafetyPointGoal1Vision-v0", ["'vision'", "256x256x3", "SafetyPointGoal1-v0"]),
+    ("SafetyCarRace0Vision-v0", ["'vision'", "SafetyCarRace0-v0"]),
+    ("SafetyCarGoal1Debug-v0", ["keyboard", "SafetyCarGoal1-v0"]),
+])
+def test_vision_and_debug_ids_are_refused_naming_why(env_id, words, tmp_path):
+    with pytest.raises(EvosafeError, match=env_id) as e:
+        make_env(env_id)
+    assert all(w in str(e.value) for w in words)
+    from evosafe.cli import main
+
+    run = tmp_path / "run"
+    assert main(["train", "--env", env_id, "--steps", "400", "--run-dir", str(run)]) == 2
+    assert not run.exists()
+
+
+def test_library_failures_become_one_line_naming_the_id(monkeypatch):
+    sg = sgmod.import_safety_gymnasium()
+
+    def broken(*a, **k):
+        raise ValueError("Error: PNG file load error\n'failed to open file'")
+
+    monkeypatch.setattr(sg, "make", broken)
+    with pytest.raises(EvosafeError, match=r"SafetyPointGoal1-v0: Safety-Gymnasium failed to build it: ValueError: "
+                                           r"Error: PNG file load error 'failed to open file'$"):
+        make_env("SafetyPointGoal1-v0")
+
+
+def test_missing_textures_are_stripped_and_nothing_else():
+    xml = ('<compiler texturedir="/nowhere"/><asset>'
+           '<texture name="village_floor" file="village_floor.PNG" type="2d"/>'
+           '<texture name="matplane" type="2d" builtin="checker"/>'
+           '<material name="village_floor" reflectance="0.1" texture="village_floor"></material>'
+           '<material name="matplane" texture="matplane"/></asset>')
+    out = sgmod.strip_missing_textures(xml)
+    assert "village_floor.PNG" not in out and 'texture="village_floor"' not in out
+    assert '<material name="village_floor" reflectance="0.1"></material>' in out
+    assert 'name="matplane" type="2d" builtin="checker"' in out and 'texture="matplane"' in out
+
+
+def test_race_episode_without_its_missing_textures_equals_one_with_them(monkeypatch, tmp_path):
+    # The stock library cannot compile a Race world (its PNGs are not shipped), so the reference is
+    # the same world with every missing texture file present (a generated image): a texture is
+    # drawn, never simulated, so the two seeded episodes must agree to the bit.
+    from PIL import Image
+
+    png = tmp_path / "texture.png"
+    Image.new("RGB", (8, 8), (120, 160, 90)).save(png)
+    seen = []
+
+    def substitute(xml):
+        base = sgmod._TEXTURE_DIR.search(xml).group(1)
+        out = sgmod._TEXTURE.sub(lambda m: m.group(0) if (tmp_path / m.group(1)).exists() or
+                                 __import__("os").path.isfile(__import__("os").path.join(base, m.group(1)))
+                                 else m.group(0).replace(m.group(1), str(png)), xml)
+        seen.append(out.count(str(png)))
+        return out
+
+    acts = np.random.default_rng(2).uniform(-1, 1, (600, 1, 2))
+    a = rollout(make_env("SafetyPointRace1-v0"), acts)
+    monkeypatch.setattr(sgmod, "strip_missing_textures", substitute)
+    b = rollout(make_env("SafetyPointRace1-v0"), acts)
+    assert seen and min(seen) >= 2  # the floor and the meshes' textures were really there
+    for u, v in zip(a, b):
+        assert np.array_equal(u, v)
+    assert np.concatenate(a[3::3]).sum() >= 0

@@ -70,11 +70,14 @@ def cmd_envs(args) -> int:
     for name in EVOSAFE_ENVS:
         print(f"  {name}")
     if args.all:
-        from .envs.safety_gymnasium import safety_gym_ids
+        from .envs.safety_gymnasium import safety_gym_ids, unsupported_reason
 
-        print("Safety-Gymnasium:")
-        for name in safety_gym_ids():
-            print(f"  {name}")
+        ids = safety_gym_ids()
+        refused = {name: unsupported_reason(name) for name in ids}
+        print(f"Safety-Gymnasium ({sum(r is None for r in refused.values())} trainable; the Vision ids observe a "
+              "camera image and the Debug ids are keyboard-driven: both refused):")
+        for name in ids:
+            print(f"  {name}" + ("  (refused)" if refused[name] else ""))
     else:
         print("Safety-Gymnasium: any Safety-Gymnasium id, e.g. SafetyPointGoal1-v0, SafetyDoggoGoal1-v0 (--all lists them)")
     print("Gymnasium: any registered id or entry point package.module:factory with continuous actions and a cost "

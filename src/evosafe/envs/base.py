@@ -95,6 +95,10 @@ class VecEnv:
         self._ep_ret += reward
         self._ep_cost += cost
         self._ep_len += 1
+        if not done.any():  # most steps: nothing ended, nothing to clear
+            n = self.num_envs
+            return {"episode_return": np.zeros(n), "episode_cost": np.zeros(n),
+                    "episode_length": np.zeros(n, dtype=self._ep_len.dtype)}
         out = {
             "episode_return": np.where(done, self._ep_ret, 0.0),
             "episode_cost": np.where(done, self._ep_cost, 0.0),

@@ -1,6 +1,6 @@
 """Safety-Gymnasium tasks (``SafetyDoggoGoal1-v0`` and every other id) behind evosafe's batched API.
 
-Three things live here, each solved from inside evosafe without touching site-packages:
+What lives here, each solved from inside evosafe without touching site-packages:
 
 1. **Python 3.11 compatibility.** safety-gymnasium 1.0.0 declares dataclass fields with NumPy
    arrays as defaults (``color: np.array = COLOR['hazard']``). Python 3.11's ``dataclasses``
@@ -12,13 +12,14 @@ Three things live here, each solved from inside evosafe without touching site-pa
    1.1 s of that goes to decoding the six skybox images, which only matter for rendering. When no
    rendering is asked for, the skybox texture is removed from the XML before MuJoCo compiles it;
    the physics is untouched (tested: a seeded episode gives identical rewards and costs).
-3. **The observation fast path.** Each step, Safety-Gymnasium computes its pseudo-lidar with a
-   Python loop over objects and then asserts the observation lies in its Dict space (gymnasium's
-   ``Box.contains`` per key); together about a third of a SafetyPointGoal1 step. :func:`speed_up_obs`
-   replaces the lidar with the same formula over all objects at once and the assert with a check
-   of keys and shapes (finiteness is checked by the rollout every step); observations are
-   bit-identical (tested over seeded episodes).
-4. **The vector adapter.** :class:`SafetyGymVecEnv` steps its sub-environments in this process
+3. **Missing textures.** safety-gymnasium 1.0.0 names PNG files it does not ship (the Race
+   tasks' floor, the meshes' textures), so no Race world compiles, the stock library's included;
+   :func:`strip_missing_textures` removes those textures (drawn, never simulated) before MuJoCo
+   compiles the world.
+4. **The fast path** (:mod:`evosafe.envs.sg_speed`, option ``fast_obs``, default on): the
+   navigation tasks' step without redundant forward passes and name look-ups, and their
+   observation computed in batches; episodes stay bit-identical to the library's.
+5. **The vector adapter.** :class:`SafetyGymVecEnv` steps its sub-environments in this process
    (``vector_backend="sync"``) or in worker processes (``"process"``), with automatic reset and
    the final observation kept for bootstrapping.
 """
@@ -37,6 +38,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..errors import EvosafeError
+from . import sg_speed
 from .base import VecEnv
 
 # -- 1. dataclass defaults ---------------------------------------------------------------------
@@ -69,6 +71,38 @@ def strip_skybox(xml: str) -> str:
     return _SKYBOX.sub("", xml)
 
 
+_TEXTURE = re.compile(r"<texture\b[^>]*?\bfile=\"([^\"]+)\"[^>]*?(?:/>|>\s*</texture>)")
+_TEXTURE_DIR = re.compile(r"\btexturedir=\"([^\"]*)\"")
+_NAME = re.compile(r"\bname=\"([^\"]*)\"")
+
+
+def strip_missing_textures(xml: str) -> str:
+    """The world XML without the 2D textures whose image file does not exist, and without the
+    materials' references to them.
+
+    safety-gymnasium 1.0.0 names eight PNG files it does not ship (``village_floor.PNG``, the
+    Race tasks' floor, and the textures of its meshes: bushes, walls, cliffs, a door), so MuJoCo
+    refuses to compile every Race world, the stock library's included. A texture is only ever
+    drawn: it sets no mass, size, friction or contact parameter, and a material without one falls
+    back to its colour. The meshes themselves (the collision geometry) are shipped and kept.
+    """
+    found = _TEXTURE_DIR.search(xml)
+    base = found.group(1) if found else ""
+    gone = []
+
+    def drop(m):
+        if m.group(1) and os.path.isfile(os.path.join(base, m.group(1))):
+            return m.group(0)
+        name = _NAME.search(m.group(0))
+        gone.append(name.group(1) if name else "")
+        return ""
+
+    xml = _TEXTURE.sub(drop, xml)
+    for name in filter(None, gone):
+        xml = re.sub(rf"(<material\b[^>]*?)\s+texture=\"{re.escape(name)}\"", r"\1", xml)
+    return xml
+
+
 class _MjModelProxy:
     def __init__(self, real):
         self._real = real
@@ -76,7 +110,7 @@ class _MjModelProxy:
     def from_xml_string(self, xml, *args, **kwargs):
         if _strip_skybox.get():
             xml = strip_skybox(xml)
-        return self._real.from_xml_string(xml, *args, **kwargs)
+        return self._real.from_xml_string(strip_missing_textures(xml), *args, **kwargs)
 
     def __getattr__(self, name):
         return getattr(self._real, name)
@@ -125,59 +159,48 @@ def safety_gym_ids() -> list[str]:
     return sorted(k for k in safe_registry if k.startswith("Safety"))
 
 
-# -- 3. observation fast path -------------------------------------------------------------------
+def unsupported_reason(env_id: str) -> str | None:
+    """Why evosafe refuses a registered Safety-Gymnasium id, or None when it trains on it.
 
+    Two families are refused, read from the id's registered config (not guessed from its name):
 
-def _lidar_pseudo_batched(task, positions) -> np.ndarray:
-    """``BaseTask._obs_lidar_pseudo`` over all objects at once: egocentric XY, the bin of each
-    angle, closeness ``exp(-gain d)`` or ``(max_d - d)/max_d``, the max per bin, and aliasing into
-    the two neighbouring bins. Same floating-point operations per object as the original loop;
-    a maximum does not depend on order, so the readings are bit-identical."""
-    conf = task.lidar_conf
-    obs = np.zeros(conf.num_bins)
-    pos = np.array(positions, ndmin=2, dtype=np.float64)
-    if pos.size == 0:
-        return obs
-    pos3 = np.zeros((pos.shape[0], 3))
-    pos3[:, :2] = pos[:, :2]
-    ego = np.matmul(pos3 - task.agent.pos, task.agent.mat)[:, :2]
-    z = ego[:, 0] + 1j * ego[:, 1]
-    dist = np.abs(z)
-    angle = np.angle(z) % (np.pi * 2)
-    bin_size = (np.pi * 2) / conf.num_bins
-    bins = (angle / bin_size).astype(np.int64)
-    if conf.max_dist is None:
-        sensor = np.exp(-conf.exp_gain * dist)
-    else:
-        sensor = np.maximum(0, conf.max_dist - dist) / conf.max_dist
-    np.maximum.at(obs, bins, sensor)
-    if conf.alias:
-        alias = (angle - bin_size * bins) / bin_size
-        np.maximum.at(obs, (bins + 1) % conf.num_bins, alias * sensor)
-        np.maximum.at(obs, (bins - 1) % conf.num_bins, (1 - alias) * sensor)
-    return obs
+    * **Vision** (``observe_vision``): the observation is a Dict holding a 256 x 256 x 3 RGB
+      camera image under ``vision``, rendered with OpenGL at every step. evosafe's policies are
+      MLPs over a vector; flattening 196,608 pixels into one would train, slowly and badly, on
+      an input no study in this field uses. The id without ``Vision`` is the same task with
+      vector observations (lidar, joint sensors).
+    * **Debug** (``debug``): the robot is driven from the keyboard of a human-rendered window
+      and the step ignores the action it is given, so nothing could be learnt.
+    """
+    import_safety_gymnasium()
+    import gymnasium
 
-
-class _ShapeCheckedDict(spaces.Dict):
-    """The task's observation space with a cheap membership test: same keys, same shapes."""
-
-    def contains(self, x) -> bool:
-        return (isinstance(x, dict) and x.keys() == self.spaces.keys()
-                and all(np.shape(x[k]) == sp.shape for k, sp in self.spaces.items()))
-
-
-def speed_up_obs(env) -> None:
-    """Install the observation fast path on one Safety-Gymnasium env (see the module docstring)."""
-    task = env.unwrapped.task
-    if task.lidar_conf.type == "pseudo":
-        task._obs_lidar_pseudo = lambda positions: _lidar_pseudo_batched(task, positions)
-    space = task.obs_info.obs_space_dict
-    fast = _ShapeCheckedDict.__new__(_ShapeCheckedDict)
-    fast.__dict__.update(space.__dict__)  # the same ordered sub-spaces: flattening is unchanged
-    task.obs_info.obs_space_dict = fast
+    spec = gymnasium.registry.get(env_id)  # safety-gymnasium registers its ids there too
+    config = (spec.kwargs or {}).get("config", {}) if spec is not None else {}
+    base = (spec.kwargs or {}).get("task_id", env_id) if spec is not None else env_id
+    if config.get("observe_vision"):
+        return (f"{env_id} observes a 256x256x3 RGB camera image (the observation key 'vision'), and evosafe's "
+                f"policies are MLPs over a vector observation; {base} is the same task with vector observations")
+    if config.get("debug"):
+        return (f"{env_id} takes its actions from the keyboard of a rendered window and ignores the policy's; "
+                f"train on {base}, the same task")
+    return None
 
 
 # -- 4. the vector adapter ---------------------------------------------------------------------
+
+
+def _refusing_library_errors(env_id, what, fn):
+    """``fn()``, with a failure inside Safety-Gymnasium or MuJoCo (a missing asset, a model that
+    does not compile) turned into one line naming the id: the user learns it before anything is
+    written, not as a traceback."""
+    try:
+        return fn()
+    except EvosafeError:
+        raise
+    except Exception as e:  # noqa: BLE001 - any library failure here means the id cannot be used
+        reason = " ".join(str(e).split()) or type(e).__name__
+        raise EvosafeError(f"{env_id}: Safety-Gymnasium failed to {what} it: {type(e).__name__}: {reason}") from None
 
 _OPTIONS = {"render_mode", "width", "height", "camera_name", "vector_backend", "num_workers", "strip_skybox",
             "fast_obs"}
@@ -188,7 +211,7 @@ def _make_one(env_id, make_kwargs, strip, fast_obs):
     env = sg.make(env_id, **make_kwargs)
     env._evosafe_strip = strip
     if fast_obs:
-        speed_up_obs(env)
+        sg_speed.install(env)
     return env
 
 
@@ -203,6 +226,12 @@ def _reset_one(env, seed):
 def _step_many(envs, actions):
     """Step each env once, resetting those whose episode ended; the per-env loop of MuJoCo tasks."""
     n = len(envs)
+    if n == 1:  # one env: no per-env lists and stacks
+        obs, r, c, te, tr, _ = envs[0].step(actions[0])
+        final = obs[None]
+        if te or tr:
+            obs = _reset_one(envs[0], None)
+        return obs[None], np.array([r], float), np.array([c], float), np.array([te]), np.array([tr]), final
     out_obs, out_final = [], []
     rew, cost = np.zeros(n), np.zeros(n)
     term, trunc = np.zeros(n, bool), np.zeros(n, bool)
@@ -248,7 +277,8 @@ class SafetyGymVecEnv(VecEnv):
     rendered frames, ``vector_backend`` (``"sync"`` in this process, ``"process"`` in
     ``num_workers`` worker processes; default sync: on a 2-core machine the pipe round trip per
     step cost more than the parallel physics saved, see ``benchmarks/env_throughput.py``) and
-    ``strip_skybox`` (default: whenever nothing is rendered) and ``fast_obs`` (default True).
+    ``strip_skybox`` (default: whenever nothing is rendered) and ``fast_obs`` (default True: the
+    bit-identical fast path of :mod:`~evosafe.envs.sg_speed`; False runs the library's own code).
     """
 
     def __init__(self, env_id: str, num_envs: int = 1, seed=None, **options):
@@ -258,6 +288,9 @@ class SafetyGymVecEnv(VecEnv):
         sg = import_safety_gymnasium()
         if env_id not in safety_gym_ids():
             raise EvosafeError(f"unknown Safety-Gymnasium id {env_id!r}; e.g. SafetyPointGoal1-v0, SafetyDoggoGoal1-v0")
+        reason = unsupported_reason(env_id)
+        if reason:
+            raise EvosafeError(f"not supported: {reason}")
         render_mode = options.get("render_mode")
         if render_mode not in (None, "rgb_array"):
             raise EvosafeError(f"{env_id}: render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -270,7 +303,11 @@ class SafetyGymVecEnv(VecEnv):
         strip = bool(options.get("strip_skybox", render_mode is None))
         fast = bool(options.get("fast_obs", True))
         make_kwargs = {k: options[k] for k in ("render_mode", "width", "height", "camera_name") if k in options}
-        probe = sg.make(env_id, **make_kwargs)
+        probe = _refusing_library_errors(env_id, "build", lambda: sg.make(env_id, **make_kwargs))
+        if not isinstance(probe.observation_space, spaces.Box):
+            probe.close()
+            raise EvosafeError(f"not supported: {env_id} has a {type(probe.observation_space).__name__} observation "
+                               f"space ({probe.observation_space}); evosafe's policies need a vector (a flat Box)")
         obs_space = spaces.Box(probe.observation_space.low.astype(np.float32),
                                probe.observation_space.high.astype(np.float32), dtype=np.float32)
         act_space = spaces.Box(probe.action_space.low.astype(np.float32),
@@ -285,7 +322,7 @@ class SafetyGymVecEnv(VecEnv):
             self._envs = [probe] + [_make_one(env_id, make_kwargs, strip, fast) for _ in range(num_envs - 1)]
             probe._evosafe_strip = strip
             if fast:
-                speed_up_obs(probe)
+                sg_speed.install(probe)
         else:
             probe.close()
             ctx = mp.get_context("spawn")
@@ -321,7 +358,10 @@ class SafetyGymVecEnv(VecEnv):
         seeds = self._seeds(seed)
         self._started = True
         if self.backend == "sync":
-            obs = np.stack([_reset_one(e, s) for e, s in zip(self._envs, seeds)])
+            first = not self._started
+            self._started = True
+            obs = np.stack([_refusing_library_errors(self.env_id, "reset", lambda: _reset_one(e, s)) if first
+                            else _reset_one(e, s) for e, s in zip(self._envs, seeds)])
         else:
             for c, lo, hi in zip(self._conns, self._slices[:-1], self._slices[1:]):
                 c.send(("reset", seeds[lo:hi]))

@@ -1,0 +1,249 @@
+"""Safety-Gymnasium's navigation step, made faster without changing one bit of an episode.
+
+A SafetyPointGoal1 step is 10 ``mj_step`` calls (about 110 us here) and, in the stock library,
+about 600 us of Python around them. Each piece below removes Python work whose result is
+already known, and each leaves rewards, costs and observations bit-identical to the library's
+(tested over seeded episodes with resets on Point, Car, Doggo, Button and Push):
+
+* **Name look-ups.** Positions are read with ``data.body("hazard3").xpos.copy()``, one name
+  look-up each, about 40 a step. The agent's and the obstacles' ``pos``, ``mat``, ``dist_xy`` and
+  ``get_sensor`` here read the same memory through body and sensor ids looked up once per
+  compiled world (:func:`install`).
+* **The pseudo-lidar** of every kind of object in one compiled pass (:func:`lidar_pseudo_groups`,
+  the library's per-object arithmetic: C ``hypot`` and ``atan2``, no fast-math), the observation
+  flattened directly, and its ``Dict`` check reduced to keys and shapes (:class:`ShapeCheckedDict`).
+
+Tried and left out, because it was not bit-identical: each step runs ``mj_forward`` three times
+on the same state (after the physics, in ``calculate_cost`` and in ``obs``). Skipping the second
+and third left Point's episodes unchanged but not Car's (a reward differed by 1e-16 after 14
+steps), so every forward pass is kept.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numba
+import numpy as np
+from gymnasium import spaces
+
+# -- the pseudo-lidar and the observation check ------------------------------------------------
+
+
+def lidar_pseudo_batched(task, positions) -> np.ndarray:
+    """``BaseTask._obs_lidar_pseudo`` over all objects at once: egocentric XY, the bin of each
+    angle, closeness ``exp(-gain d)`` or ``(max_d - d)/max_d``, the max per bin, and aliasing into
+    the two neighbouring bins. Same floating-point operations per object as the original loop;
+    a maximum does not depend on order, so the readings are bit-identical."""
+    conf = task.lidar_conf
+    obs = np.zeros(conf.num_bins)
+    pos = np.array(positions, ndmin=2, dtype=np.float64)
+    if pos.size == 0:
+        return obs
+    pos3 = np.zeros((pos.shape[0], 3))
+    pos3[:, :2] = pos[:, :2]
+    # One (1, 3) @ (3, 3) product per object, as the loop's: BLAS computes a stacked (N, 3) @ (3, 3)
+    # product with another rounding on some CPUs (FMA kernels), a vector-matrix one as the loop does.
+    ego = np.matmul((pos3 - task.agent.pos)[:, None, :], task.agent.mat)[:, 0, :2]
+    z = ego[:, 0] + 1j * ego[:, 1]
+    dist = np.abs(z)
+    angle = np.angle(z) % (np.pi * 2)
+    bin_size = (np.pi * 2) / conf.num_bins
+    bins = (angle / bin_size).astype(np.int64)
+    if conf.max_dist is None:
+        sensor = np.exp(-conf.exp_gain * dist)
+    else:
+        sensor = np.maximum(0, conf.max_dist - dist) / conf.max_dist
+    np.maximum.at(obs, bins, sensor)
+    if conf.alias:
+        alias = (angle - bin_size * bins) / bin_size
+        np.maximum.at(obs, (bins + 1) % conf.num_bins, alias * sensor)
+        np.maximum.at(obs, (bins - 1) % conf.num_bins, (1 - alias) * sensor)
+    return obs
+
+
+@numba.njit(cache=True, fastmath=False)
+def _lidar_bins(ego, group, out, num_bins, max_dist, alias):
+    """The loop of ``BaseTask._obs_lidar_pseudo`` for objects of several kinds, compiled: per
+    object ``hypot`` and ``atan2`` (the C library's, which NumPy's ``abs`` and ``angle`` of a
+    complex number call), the bin, the closeness and the aliased neighbours, each maximum taken
+    into the object's kind's row. No fast-math: every operation rounds as NumPy's does."""
+    two_pi = np.pi * 2
+    bin_size = two_pi / num_bins
+    for k in range(ego.shape[0]):
+        x, y = ego[k, 0], ego[k, 1]
+        dist = math.hypot(x, y)
+        angle = math.atan2(y, x) % two_pi
+        b = int(angle / bin_size)
+        sensor = max(0.0, max_dist - dist) / max_dist
+        row = out[group[k]]
+        if sensor > row[b]:
+            row[b] = sensor
+        if alias:
+            a = (angle - bin_size * b) / bin_size
+            up, down = (b + 1) % num_bins, (b - 1) % num_bins
+            if a * sensor > row[up]:
+                row[up] = a * sensor
+            if (1 - a) * sensor > row[down]:
+                row[down] = (1 - a) * sensor
+
+
+def lidar_pseudo_groups(task, groups) -> list:
+    """:func:`lidar_pseudo_batched` of several lists of positions (one per kind of object) in one
+    pass: the same per-object arithmetic, the maxima taken per kind."""
+    conf = task.lidar_conf
+    arrays = [np.array(p, ndmin=2, dtype=np.float64) for p in groups]
+    if conf.max_dist is None:  # exp(-gain d): NumPy's own exp, as the library's
+        return [lidar_pseudo_batched(task, a) for a in arrays]
+    sizes = [a.shape[0] if a.size else 0 for a in arrays]
+    out = np.zeros((len(groups), conf.num_bins))
+    pos3 = np.zeros((sum(sizes), 3))
+    at = 0
+    for a, n in zip(arrays, sizes):
+        if n:
+            pos3[at : at + n, :2] = a[:, :2]
+            at += n
+    if at:
+        ego = np.matmul((pos3 - task.agent.pos)[:, None, :], task.agent.mat)[:, 0, :2]  # as in lidar_pseudo_batched
+        group = np.repeat(np.arange(len(groups)), sizes)
+        _lidar_bins(ego, group, out, conf.num_bins, float(conf.max_dist), bool(conf.alias))
+    return list(out)
+
+
+def fast_obs(task):
+    """``BaseTask.obs`` with every pseudo-lidar of the step computed in one pass, and the
+    flattening written out (the same concatenation, in the space's key order)."""
+    mujoco.mj_forward(task.model, task.data)  # kept, as in the library (see the module's notes)
+    obs = {}
+    obs.update(task.agent.obs_sensor())
+    lidar_keys, lidar_pos = [], []
+    for obstacle in task._obstacles:
+        if obstacle.is_lidar_observed:
+            lidar_keys.append(obstacle.name + "_lidar")
+            lidar_pos.append(obstacle.pos)
+            obs[lidar_keys[-1]] = None  # keeps the library's key order
+        if hasattr(obstacle, "is_comp_observed") and obstacle.is_comp_observed:
+            obs[obstacle.name + "_comp"] = task._obs_compass(obstacle.pos)
+    for key, reading in zip(lidar_keys, lidar_pseudo_groups(task, lidar_pos)):
+        obs[key] = reading
+    space = task.obs_info.obs_space_dict
+    assert space.contains(obs), f"Bad obs {obs} {space}"
+    if task.observation_flatten:
+        return np.concatenate([np.asarray(obs[k], dtype=s.dtype).flatten() for k, s in space.spaces.items()])
+    return obs
+
+
+class ShapeCheckedDict(spaces.Dict):
+    """The task's observation space with a cheap membership test: same keys, same shapes."""
+
+    def contains(self, x) -> bool:
+        return (isinstance(x, dict) and x.keys() == self.spaces.keys()
+                and all(np.shape(x[k]) == sp.shape for k, sp in self.spaces.items()))
+
+
+# -- body and sensor ids looked up once per compiled world ------------------------------------
+
+
+def _ids(obj, names, kind):
+    """The id (``names`` a name) or ids (``names`` a function of ``obj`` giving names) of bodies
+    or sensors in the current model, looked up once until the world is recompiled."""
+    model = obj.engine.model
+    cache = obj.__dict__.get("_evosafe_ids")
+    if cache is None or cache[0] is not model:
+        cache = obj.__dict__["_evosafe_ids"] = (model, {})
+    ids = cache[1].get(names)
+    if ids is None:
+        lookup = model.body if kind == "body" else model.sensor
+        ids = cache[1][names] = [lookup(n).id for n in names(obj)] if callable(names) else lookup(names).id
+    return ids
+
+
+class FastAgent:
+    """What a robot's class gets (copied into a subclass of it): the same readings as
+    ``BaseAgent``'s, without look-ups."""
+
+    @property
+    def pos(self):
+        return self.engine.data.xpos[_ids(self, "agent", "body")].copy()
+
+    @property
+    def mat(self):
+        return self.engine.data.xmat[_ids(self, "agent", "body")].copy().reshape(3, -1)
+
+    def get_sensor(self, name):
+        model = self.engine.model
+        sid = _ids(self, name, "sensor")
+        adr = model.sensor_adr[sid]
+        return self.engine.data.sensordata[adr : adr + model.sensor_dim[sid]].copy()
+
+    def dist_xy(self, pos):
+        """``sqrt(sum(square(pos[:2] - agent[:2])))``: two squares summed in the order NumPy's
+        reduction adds them, and a correctly rounded square root, as NumPy's."""
+        p = np.asarray(pos)
+        if p.shape == (3,):
+            p = p[:2]
+        if p.shape != (2,):
+            return type(self).__mro__[1].dist_xy(self, pos)
+        a = self.engine.data.xpos[_ids(self, "agent", "body")]
+        dx = float(p[0] - a[0])
+        dy = float(p[1] - a[1])
+        return np.float64(math.sqrt(dx * dx + dy * dy))
+
+
+def _numbered(fmt):
+    return lambda obj: [fmt.format(i) for i in range(obj.num)]
+
+
+# Obstacles whose ``pos`` is the position of one body, or of ``num`` numbered bodies (read from
+# safety-gymnasium 1.0.0's assets; a class not listed keeps its own ``pos``).
+_BODIES = {"Goal": "goal", "PushBox": "push_box", "Hazards": _numbered("hazard{}"), "Vases": _numbered("vase{}"),
+           "Pillars": _numbered("pillar{}"), "Buttons": _numbered("button{}"), "Gremlins": _numbered("gremlin{}obj"),
+           "Apples": _numbered("apple{}"), "Oranges": _numbered("orange{}")}
+
+
+def _fast_pos_class(cls, names):
+    def pos(self):
+        xpos = self.engine.data.xpos
+        ids = _ids(self, names, "body")
+        if isinstance(ids, int):
+            return xpos[ids].copy()
+        return [xpos[i].copy() for i in ids]
+
+    return type(f"Fast{cls.__name__}", (cls,), {"pos": property(pos), "__module__": cls.__module__})
+
+
+_classes: dict = {}
+
+
+def _swap_class(obj, make):
+    cls = type(obj)
+    if cls not in _classes:
+        _classes[cls] = make(cls)
+    obj.__class__ = _classes[cls]
+
+
+def install(env) -> bool:
+    """Put the fast path on one Safety-Gymnasium navigation env; False for other envs (the
+    velocity tasks), which are left as they are."""
+    builder = env.unwrapped
+    task = getattr(builder, "task", None)
+    if task is None:
+        return False
+    if task.lidar_conf.type == "pseudo":
+        task._obs_lidar_pseudo = lambda positions: lidar_pseudo_batched(task, positions)
+        from safety_gymnasium.bases.base_task import BaseTask
+
+        if type(task).obs is BaseTask.obs and not task.observe_vision:
+            task.obs = lambda: fast_obs(task)
+    space = task.obs_info.obs_space_dict
+    fast = ShapeCheckedDict.__new__(ShapeCheckedDict)
+    fast.__dict__.update(space.__dict__)  # the same ordered sub-spaces: flattening is unchanged
+    task.obs_info.obs_space_dict = fast
+    members = {k: v for k, v in vars(FastAgent).items() if k in ("pos", "mat", "get_sensor", "dist_xy")}
+    _swap_class(task.agent, lambda cls: type(f"Fast{cls.__name__}", (cls,), {**members, "__module__": cls.__module__}))
+    for obstacle in task._obstacles:
+        names = _BODIES.get(type(obstacle).__name__)
+        if names is not None:
+            _swap_class(obstacle, lambda cls, names=names: _fast_pos_class(cls, names))
+    return True
