@@ -1,8 +1,9 @@
 """Environment throughput: env-steps/s with random actions, all figures from one run.
 
-Rows: TurtleBot3Nav-v0 at several num_envs (one process); Safety-Gymnasium SafetyPointGoal1-v0
-and SafetyDoggoGoal1-v0 stock (``safety_gymnasium.make``, the loop a user would write) against
-evosafe's adapter (skybox stripped, one env in-process, and two envs in worker processes).
+Rows: TurtleBot3Nav-v0 at several num_envs (one process); Safety-Gymnasium's PointGoal1, CarGoal1,
+DoggoGoal1 and three velocity tasks stock (``safety_gymnasium.make``, the loop a user would write)
+against evosafe's adapter (skybox stripped and the fast path on, one env in-process; PointGoal1
+also with the library's own step code, and in two worker processes).
 Resets are included: episodes are 1000 steps and every run covers several of them.
 
     python benchmarks/env_throughput.py [--quick]
@@ -66,16 +67,24 @@ def main():
     for n, steps in tb_steps.items():
         rows.append((f"TurtleBot3Nav-v0, {n} envs", bench_vec("TurtleBot3Nav-v0", n, steps)))
     tb256 = rows[2][1]
-    stock = {}
-    for env_id in ("SafetyPointGoal1-v0", "SafetyDoggoGoal1-v0"):
+    stock, ours = {}, {}
+    for env_id in ("SafetyPointGoal1-v0", "SafetyCarGoal1-v0", "SafetyDoggoGoal1-v0"):
         stock[env_id] = bench_stock(env_id, sg_steps)
         rows.append((f"{env_id}, stock safety_gymnasium.make", stock[env_id]))
-        ev = bench_vec(env_id, 1, sg_steps)
-        rows.append((f"{env_id}, evosafe, 1 env", ev))
-        rows.append((f"{env_id}, evosafe, 2 envs in 2 worker processes",
-                     bench_vec(env_id, 2, sg_steps // 2, vector_backend="process", num_workers=2)))
+        ours[env_id] = bench_vec(env_id, 1, sg_steps)
+        rows.append((f"{env_id}, evosafe, 1 env", ours[env_id]))
         if env_id == "SafetyPointGoal1-v0":
-            pg_ratio = ev / stock[env_id]
+            rows.append((f"{env_id}, evosafe, 1 env, library's own step code (fast_obs=False)",
+                         bench_vec(env_id, 1, sg_steps, fast_obs=False)))
+            rows.append((f"{env_id}, evosafe, 2 envs in 2 worker processes",
+                         bench_vec(env_id, 2, sg_steps // 2, vector_backend="process", num_workers=2)))
+    vel_steps = 2 * sg_steps
+    for env_id in ("SafetyHopperVelocity-v1", "SafetyHalfCheetahVelocity-v1", "SafetyAntVelocity-v1"):
+        stock[env_id] = bench_stock(env_id, vel_steps)
+        rows.append((f"{env_id}, stock safety_gymnasium.make", stock[env_id]))
+        ours[env_id] = bench_vec(env_id, 1, vel_steps)
+        rows.append((f"{env_id}, evosafe, 1 env", ours[env_id]))
+    pg_ratio = ours["SafetyPointGoal1-v0"] / stock["SafetyPointGoal1-v0"]
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
     print()
@@ -91,7 +100,10 @@ def main():
         ("TurtleBot3Nav 256 envs >= 100,000 env-steps/s", f"{tb256:,.0f}", tb256 >= 100_000),
         ("TurtleBot3Nav 256 envs >= 50 x stock SafetyPointGoal1", f"{ratio:,.0f} x", ratio >= 50),
         ("evosafe SafetyPointGoal1 >= 2 x stock", f"{pg_ratio:.2f} x", pg_ratio >= 2),
-    ]
+        ("evosafe SafetyPointGoal1 >= 5,000 env-steps/s", f"{ours['SafetyPointGoal1-v0']:,.0f}",
+         ours["SafetyPointGoal1-v0"] >= 5000),
+    ] + [(f"evosafe {k.split('Velocity')[0][6:]}Velocity >= stock", f"{ours[k] / stock[k]:.2f} x", ours[k] >= stock[k])
+         for k in ours if "Velocity" in k]
     for name, value, ok in checks:
         print(f"| {name} | {value} | {'yes' if ok else 'NO'} |")
 

@@ -127,6 +127,10 @@ class PPOOptions:
     adv_norm_scope: str = option("minibatch", "PPO family: standardise A_R and A_C in each minibatch (minibatch), or "
                                  "standardise A_R and only centre A_C over the whole epoch (epoch: OmniSafe 0.5.0's "
                                  "buffer); CPO always does the latter", choices=("minibatch", "epoch"))
+    update_backend: str = option("torch", "PPO family: the minibatch steps with torch autograd (torch), or with the "
+                                 "forward and backward passes written out in NumPy (numpy: the same update, several "
+                                 "times faster at small minibatches, equal up to float32 rounding; see "
+                                 "algos/ppo_numpy.py)", choices=("torch", "numpy"))
 
 
 @dataclass
@@ -237,6 +241,9 @@ class TrainConfig(*reversed(SECTIONS.values())):  # reversed: a dataclass lists 
         if not self.hidden_sizes or any(not isinstance(h, int) or isinstance(h, bool) or h < 1
                                         for h in self.hidden_sizes):
             raise EvosafeError(f"hidden_sizes must be a non-empty list of positive ints, got {self.hidden_sizes!r}")
+        if self.algo == "cpo" and self.update_backend != "torch":
+            raise EvosafeError("update_backend numpy is the PPO family's update (ppo, sm-ppo, ppo-lag, ipo); cpo's "
+                               "trust-region step runs in torch")
         if self.algo == "sm-ppo" and self.evolve != "safety":
             raise EvosafeError(f"sm-ppo is PPO with --evolve safety; for --evolve {self.evolve} use --algo ppo")
         if self.cost_buffer_size < self.sens_batch:

@@ -55,6 +55,7 @@ class PPO:
             eps=1e-5, fused=True,
         )
         self.generator = torch.Generator().manual_seed(cfg.seed + 1)  # minibatch shuffling
+        self._numpy = None  # the NumPy update (update_backend: numpy), built at the first update
 
     # -- what subclasses change ---------------------------------------------------------------
     def begin_epoch(self, ep_cost: float, ep_len: float) -> dict:
@@ -151,6 +152,12 @@ class PPO:
         keys = self.BATCH_KEYS if self.uses_cost_advantage else tuple(k for k in self.BATCH_KEYS if k != "adv_c")
         if cfg.adv_norm and cfg.adv_norm_scope == "epoch":  # once over the epoch, as OmniSafe's buffer does
             data = {**data, "adv_r": standardize(data["adv_r"]), "adv_c": data["adv_c"] - data["adv_c"].mean()}
+        if cfg.update_backend == "numpy":  # the same passes, forward and backward written out in NumPy
+            if self._numpy is None:
+                from .ppo_numpy import NumpyPPOUpdate
+
+                self._numpy = NumpyPPOUpdate(self)
+            return self._numpy.update(data, keys)
         for it in range(cfg.update_iters):
             for mb in self.minibatches(data, keys):
                 closs, lr, lc = self.critic_loss(mb)

@@ -27,6 +27,7 @@ What lives here, each solved from inside evosafe without touching site-packages:
 from __future__ import annotations
 
 import contextvars
+import copy
 import dataclasses
 import multiprocessing as mp
 import os
@@ -127,6 +128,28 @@ class _MujocoProxy:
         return getattr(self._real, name)
 
 
+class _CachedYaml:
+    """Stands for ``yaml`` inside ``safety_gymnasium.world``, which parses the same assets file on
+    every reset (about 18 ms of a 40 ms reset): the file is parsed once, and each load returns a
+    deep copy of that parse, so the world builder may change it as before."""
+
+    def __init__(self, real):
+        self._real = real
+        self._parsed = {}
+
+    def load(self, stream, Loader):  # noqa: N803 - yaml's own argument name
+        name = getattr(stream, "name", None)
+        if name is None:
+            return self._real.load(stream, Loader=Loader)
+        key = (name, os.stat(name).st_mtime_ns, Loader)
+        if key not in self._parsed:
+            self._parsed[key] = self._real.load(stream, Loader=Loader)
+        return copy.deepcopy(self._parsed[key])
+
+    def __getattr__(self, name):
+        return getattr(self._real, name)
+
+
 _module = None
 
 
@@ -148,6 +171,8 @@ def import_safety_gymnasium():
         ) from None
     if not isinstance(world.mujoco, _MujocoProxy):
         world.mujoco = _MujocoProxy(world.mujoco)
+    if not isinstance(world.yaml, _CachedYaml):
+        world.yaml = _CachedYaml(world.yaml)
     _module = safety_gymnasium
     return _module
 

@@ -210,7 +210,28 @@ def _fast_pos_class(cls, names):
             return xpos[ids].copy()
         return [xpos[i].copy() for i in ids]
 
-    return type(f"Fast{cls.__name__}", (cls,), {"pos": property(pos), "__module__": cls.__module__})
+    members = {"pos": property(pos), "__module__": cls.__module__}
+    if cls.__name__ == "Hazards":
+        members["cal_cost"] = lambda self: _hazards_cost(self, names)
+    return type(f"Fast{cls.__name__}", (cls,), members)
+
+
+def _hazards_cost(hazards, names):
+    """``Hazards.cal_cost``: ``cost * (size - d)`` summed over the hazards within ``size`` of the
+    agent, in the library's order. The distances are the same IEEE operations as ``dist_xy``'s,
+    elementwise."""
+    cost = {}
+    if not hazards.is_constrained:
+        return cost
+    cost["cost_hazards"] = 0
+    xpos = hazards.engine.data.xpos
+    agent = xpos[_ids(hazards.agent, "agent", "body")]
+    rows = xpos[_ids(hazards, names, "body")]
+    dx, dy = rows[:, 0] - agent[0], rows[:, 1] - agent[1]
+    dist = np.sqrt(dx * dx + dy * dy)
+    for i in np.flatnonzero(dist <= hazards.size):
+        cost["cost_hazards"] += hazards.cost * (hazards.size - dist[i])
+    return cost
 
 
 _classes: dict = {}

@@ -1,0 +1,89 @@
+"""Training speed beside OmniSafe 0.5.0: Lagrangian PPO on SafetyPointGoal1-v0 at OmniSafe's settings.
+
+Both libraries train the same short runs, seeds interleaved (OmniSafe seed 0, evosafe seed 0,
+OmniSafe seed 1, ...), so that a busy moment of this shared machine hits both: 1 env, 2000 steps
+per epoch, 40 update passes, minibatches of 64, one torch thread, cost limit 25. env-steps/s is
+the run's steps over its training time (OmniSafe: ``agent.learn()``; evosafe: ``Time/Total`` of
+progress.csv; interpreter start-up and environment construction excluded from both).
+
+OmniSafe is a measuring instrument, never a dependency: build its venv with
+``../shared/peers/omnisafe/build-venv.sh VENV .`` and pass ``--omnisafe VENV/bin/python``.
+
+    python benchmarks/omnisafe_side_by_side.py --omnisafe ../omnisafe-venv/bin/python [--seeds 3] [--steps 10000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+
+OMNISAFE_RUN = """
+import sys, time, warnings
+warnings.filterwarnings('ignore')
+import omnisafe
+seed, steps, log_dir = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+cfgs = {'seed': seed,
+        'train_cfgs': {'total_steps': steps, 'vector_env_nums': 1, 'parallel': 1, 'torch_threads': 1, 'device': 'cpu'},
+        'algo_cfgs': {'steps_per_epoch': 2000, 'update_iters': 40, 'batch_size': 64},
+        'lagrange_cfgs': {'cost_limit': 25.0},
+        'logger_cfgs': {'use_wandb': False, 'use_tensorboard': False, 'log_dir': log_dir}}
+agent = omnisafe.Agent('PPOLag', 'SafetyPointGoal1-v0', custom_cfgs=cfgs)
+t = time.perf_counter()
+agent.learn()
+print(f'LEARN_S {time.perf_counter() - t:.3f}', flush=True)
+"""
+
+
+def omnisafe_rate(python, seed, steps, tmp):
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    out = subprocess.run([python, "-c", OMNISAFE_RUN, str(seed), str(steps), os.path.join(tmp, f"omni-{seed}")],
+                         capture_output=True, text=True, env=env)
+    m = re.search(r"LEARN_S ([0-9.]+)", out.stdout)
+    if out.returncode != 0 or not m:
+        raise SystemExit(f"OmniSafe run failed (exit {out.returncode}): {out.stderr.strip().splitlines()[-1:]}")
+    return steps / float(m.group(1))
+
+
+def evosafe_rate(seed, steps, tmp):
+    run_dir = os.path.join(tmp, f"evosafe-{seed}")
+    cmd = [sys.executable, "-m", "evosafe.cli", "train", "--algo", "ppo-lag", "--env", "SafetyPointGoal1-v0",
+           "--num-envs", "1", "--steps-per-epoch", "2000", "--update-iters", "40", "--batch-size", "64",
+           "--cost-limit", "25", "--torch-threads", "1", "--seed", str(seed), "--steps", str(steps),
+           "--run-dir", run_dir, "--no-progress"]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    rows = list(csv.DictReader(open(os.path.join(run_dir, "progress.csv"))))
+    return int(rows[-1]["TotalEnvSteps"]) / float(rows[-1]["Time/Total"])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--omnisafe", required=True, help="the python of a venv with OmniSafe 0.5.0")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=10_000)
+    args = ap.parse_args()
+    omni, ours = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in range(args.seeds):
+            omni.append(omnisafe_rate(args.omnisafe, seed, args.steps, tmp))
+            ours.append(evosafe_rate(seed, args.steps, tmp))
+    print(f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}; {args.steps} steps per run, seeds "
+          f"0-{args.seeds - 1} interleaved")
+    print()
+    print("| library | env-steps/s per seed | median |")
+    print("|---|---|---:|")
+    for name, rates in (("OmniSafe 0.5.0 PPOLag", omni), ("evosafe ppo-lag", ours)):
+        print(f"| {name} | {', '.join(f'{r:,.0f}' for r in rates)} | {statistics.median(rates):,.0f} |")
+    print()
+    ratio = statistics.median(ours) / statistics.median(omni)
+    print(f"| target | measured | met |\n|---|---:|:-:|\n| evosafe >= 15 x OmniSafe | {ratio:.1f} x | "
+          f"{'yes' if ratio >= 15 else 'NO'} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,115 @@
+"""The NumPy update (update_backend: numpy) against torch autograd: gradients, whole updates, training."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from evosafe import EvosafeError
+from evosafe.agent import Agent
+from evosafe.algos import get_algo
+from evosafe.algos.ppo_numpy import NumpyPPOUpdate
+from evosafe.config import make_config
+
+
+def setup(algo="ppo-lag", seed=0, n=256, obs_dim=7, act_dim=3, **opts):
+    cfg = make_config({"algo": algo, "seed": seed, "batch_size": 32, "update_backend": "numpy", **opts})
+    torch.manual_seed(seed)
+    agent = Agent(obs_dim, act_dim, cfg)
+    with torch.no_grad():  # a policy away from its initialisation: non-zero output layer, std != 0.5
+        agent.actor[-1].weight.normal_(0, 0.3)
+        agent.log_std.uniform_(-1, 0)
+    a = get_algo(algo)(agent, cfg)
+    if algo == "ppo-lag":
+        with torch.no_grad():
+            a.multiplier.value.fill_(0.7)
+    g = torch.Generator().manual_seed(seed + 10)
+    obs = torch.randn(n, obs_dim, generator=g)
+    actions = torch.randn(n, act_dim, generator=g)
+    with torch.no_grad():
+        logp = agent.log_prob(obs, actions) + 0.3 * torch.randn(n, generator=g)  # ratios inside and outside the clip
+    data = {"obs": obs, "actions": actions, "logp": logp, "adv_r": torch.randn(n, generator=g),
+            "adv_c": torch.randn(n, generator=g), "ret_r": torch.randn(n, generator=g),
+            "ret_c": torch.randn(n, generator=g).abs()}
+    return cfg, agent, a, data
+
+
+def torch_grads(algo, mb):
+    """The torch backend's gradient of one minibatch step (before clipping), by autograd."""
+    algo.opt.zero_grad(set_to_none=True)
+    closs, _, _ = algo.critic_loss(mb)
+    aloss, _ = algo.actor_loss(mb)
+    (closs + aloss).backward()
+    with torch.no_grad():
+        torch._foreach_add_([p.grad for p in algo.critic_params], algo.critic_params, alpha=2 * algo.cfg.critic_norm_coef)
+    return [p.grad.clone() for p in algo.actor_params], [p.grad.clone() for p in algo.critic_params]
+
+
+@pytest.mark.parametrize("algo, opts", [("ppo", {}), ("ppo-lag", {}), ("ipo", {}), ("ppo", {"activation": "relu"}),
+                                        ("ppo-lag", {"hidden_sizes": [16, 8, 5], "entropy_coef": 0.01})])
+def test_gradients_equal_autograds(algo, opts):
+    cfg, agent, a, data = setup(algo, **opts)
+    np_update = NumpyPPOUpdate(a)
+    np_update.p_actor.gather()
+    np_update.p_critic.gather()
+    mb = {k: v[:32] for k, v in data.items()}
+    ga, gc = torch_grads(a, mb)
+    losses = np_update.grads({k: v.numpy() for k, v in mb.items()})
+    for want, got in zip(ga + gc, np_update.g_actor.views + np_update.g_critic.views):
+        # float32 rounding of sums over the minibatch: errors relative to the array's scale
+        assert np.abs(got - want.numpy()).max() <= 2e-5 * np.abs(want.numpy()).max(), (got, want)
+    closs, lr, lc = a.critic_loss(mb)
+    aloss, ent = a.actor_loss(mb)
+    assert np.allclose(losses, [aloss.item(), lr.item(), lc.item(), ent.item()], rtol=1e-5, atol=1e-6)
+    # the gradients really differ from zero and the clip is active on some samples: not a trivial check
+    ratio = torch.exp(agent.log_prob(mb["obs"], mb["actions"]) - mb["logp"])
+    assert ((ratio < 0.8) | (ratio > 1.2)).any() and ((ratio > 0.8) & (ratio < 1.2)).any()
+    assert all(np.abs(g).max() > 0 for g in np_update.g_actor.views)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ppo-lag", "ipo"])
+def test_a_whole_update_equals_the_torch_backends(algo):
+    cfg, agent, a, data = setup(algo, update_iters=3, max_grad_norm=0.5)  # clipping active
+    ref_cfg = make_config({**cfg.to_dict(), "update_backend": "torch"})
+    ref_agent = copy.deepcopy(agent)
+    ref = get_algo(algo)(ref_agent, ref_cfg)
+    if algo == "ppo-lag":
+        ref.multiplier = a.multiplier
+    if algo == "ipo":
+        a.penalty = ref.penalty = 0.4
+    passes = 0
+    for _ in range(2):  # two updates: the second starts from Adam moments the first left in torch's optimizer
+        a.set_lr_fraction(0.5), ref.set_lr_fraction(0.5)
+        got, want = a.update(data), ref.update(data)
+        for k in want:
+            assert np.isclose(got[k], want[k], rtol=1e-3, atol=1e-5), k
+        passes += want["Train/StopIter"]
+    for p, q in zip(agent.parameters(), ref_agent.parameters()):
+        assert torch.allclose(p, q, rtol=1e-4, atol=2e-6)
+    assert not torch.allclose(agent.actor[0].weight, setup(algo)[1].actor[0].weight)  # the update moved it
+    for p, q in zip(a.actor_params + a.critic_params, ref.actor_params + ref.critic_params):
+        s, r = a.opt.state[p], ref.opt.state[q]
+        assert float(s["step"]) == float(r["step"]) == passes * 8
+        assert torch.allclose(s["exp_avg"], r["exp_avg"], rtol=1e-3, atol=1e-7)
+        assert torch.allclose(s["exp_avg_sq"], r["exp_avg_sq"], rtol=1e-3, atol=1e-9)
+
+
+def test_numpy_backend_trains_to_the_torch_backends_quality(tmp_path):
+    # Same task, same seeds, both backends: the runs are not bit-identical (float32 rounding),
+    # so the check is on what they learn: PPO on TurtleBot3Nav-v0 from a return near 0.
+    import evosafe
+
+    rets = {}
+    for backend in ("torch", "numpy"):
+        rets[backend] = [evosafe.train(algo="ppo", env="TurtleBot3Nav-v0", steps=98_304, seed=s,
+                                       run_dir=str(tmp_path / f"{backend}-{s}"), update_backend=backend,
+                                       batch_size=256).ret for s in (0, 1)]
+    t, n = np.mean(rets["torch"]), np.mean(rets["numpy"])
+    assert t > 2.0 and n > 2.0  # both learnt (a random policy's return is about 0)
+    assert abs(n - t) < 0.25 * abs(t) + 0.5, rets
+
+
+def test_cpo_refuses_the_numpy_backend():
+    with pytest.raises(EvosafeError, match="cpo's trust-region step runs in torch"):
+        make_config({"algo": "cpo", "update_backend": "numpy"})
