@@ -118,3 +118,22 @@ def test_linear_decay_reaches_the_critics_only_with_critic_lr_decay(critic_decay
     algo.set_lr_fraction(0.25)
     assert algo.opt.param_groups[0]["lr"] == pytest.approx(0.25 * 0.001)  # the policy's decays either way
     assert algo.opt.param_groups[1]["lr"] == pytest.approx(critic_lr)
+
+
+def test_running_mean_std_one_row_path_is_the_batch_formula_bit_for_bit():
+    # the one-env rollout takes a shortcut through RunningMeanStd.update; it must be the batch
+    # formula's arithmetic exactly (rows with -0.0 and wide ranges included)
+    rng = np.random.default_rng(0)
+    fast = RunningMeanStd((5,))
+    mean, var, count = np.zeros(5), np.ones(5), np.array(1e-4)
+    for t in range(2000):
+        x = rng.normal(size=(1, 5)) * rng.uniform(0, 100)
+        x[0, t % 5] = -0.0 if t % 7 == 0 else x[0, t % 5]
+        fast.update(x)
+        b_mean = x.sum(0) / 1
+        b_var = ((x - b_mean) ** 2).sum(0) / 1
+        delta = b_mean - mean
+        tot = count + 1
+        m2 = var * count + b_var * 1 + delta**2 * (count * 1 / tot)
+        mean, var, count = mean + delta * (1 / tot), m2 / tot, tot
+        assert np.array_equal(fast.mean.numpy(), mean) and np.array_equal(fast.var.numpy(), var)

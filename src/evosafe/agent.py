@@ -76,6 +76,14 @@ class RunningMeanStd(nn.Module):
         n = x.shape[0]
         if n == 0:
             return
+        if n == 1:  # one env's step: the same operations with the batch terms that are exact (x / 1, 0 * 1) dropped
+            delta = x[0] - mean
+            tot = count + 1
+            m2 = var * count + delta**2 * (count * 1 / tot)
+            mean += delta * (1 / tot)
+            var[...] = m2 / tot
+            count[...] = tot
+            return
         b_mean = x.sum(0) / n
         b_var = ((x - b_mean) ** 2).sum(0) / n
         delta = b_mean - mean

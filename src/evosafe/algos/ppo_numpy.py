@@ -52,9 +52,19 @@ class _Flat:
                 t.copy_(torch.from_numpy(v))
 
 
+def _tanh(x):
+    """``tanh(x) = 1 - 2 / (exp(2x) + 1)``: NumPy's float32 ``exp`` is vectorised, its ``tanh`` is not
+    (about twice as fast on a 2 x 64 x 64 block); within 2e-7 of ``np.tanh``, and exact at the
+    saturated ends."""
+    e = np.exp(x + x)
+    e += 1.0
+    np.divide(2.0, e, out=e)
+    return np.subtract(1.0, e, out=e)
+
+
 def _act(name):
     if name == "tanh":
-        return np.tanh, lambda y: 1.0 - y * y
+        return _tanh, lambda y: 1.0 - y * y
     return (lambda x: np.maximum(x, 0.0, dtype=np.float32)), (lambda y: (y > 0).astype(np.float32))
 
 
@@ -187,7 +197,7 @@ class NumpyPPOUpdate:
         for k, (p, gr) in enumerate(((self.p_actor, self.g_actor), (self.p_critic, self.g_critic))):
             grad = gr.vec
             if cfg.max_grad_norm > 0:
-                norm = float(np.sqrt(np.dot(grad.astype(np.float64), grad)))
+                norm = math.sqrt(float(np.dot(grad, grad)))
                 coef = min(cfg.max_grad_norm / (norm + 1e-6), 1.0)
                 if coef < 1.0:
                     grad *= np.float32(coef)
@@ -199,10 +209,14 @@ class NumpyPPOUpdate:
             m *= np.float32(beta1)
             m += np.float32(1 - beta1) * grad
             v *= np.float32(beta2)
-            v += np.float32(1 - beta2) * grad * grad
-            step_size = group["lr"] / (1 - beta1**t)
-            denom = np.sqrt(v) / np.float32(math.sqrt(1 - beta2**t)) + np.float32(group["eps"])
-            p.vec -= np.float32(step_size) * m / denom
+            np.multiply(grad, grad, out=grad)  # the gradient is not needed after this step
+            v += np.float32(1 - beta2) * grad
+            denom = np.sqrt(v, out=grad)
+            denom *= np.float32(1 / math.sqrt(1 - beta2**t))
+            denom += np.float32(group["eps"])
+            np.divide(m, denom, out=denom)
+            denom *= np.float32(group["lr"] / (1 - beta1**t))
+            p.vec -= denom
 
     def kl(self, data) -> float:
         logp, _ = self.log_prob(self.actor_forward(data["obs"])[-1], data["actions"])
@@ -244,6 +258,7 @@ class NumpyPPOUpdate:
 
 def _standardize(x):
     """``(x - mean) / (std + 1e-8)`` with the unbiased std, as :func:`~evosafe.algos.ppo.standardize`."""
+    d = x - x.mean()
     if x.size <= 1:
-        return x - x.mean()
-    return (x - x.mean()) / (x.std(ddof=1) + np.float32(1e-8))
+        return d
+    return d / (np.float32(math.sqrt(float(np.dot(d, d)) / (x.size - 1))) + np.float32(1e-8))

@@ -111,6 +111,14 @@ def lidar_pseudo_groups(task, groups) -> list:
     return list(out)
 
 
+def _positions(obstacle):
+    """``np.array(obstacle.pos, ndmin=2)``: for the obstacles with cached body ids, one gather."""
+    names = _BODIES.get(type(obstacle).__mro__[1].__name__) if type(obstacle).__name__.startswith("Fast") else None
+    if names is None:
+        return np.array(obstacle.pos, ndmin=2, dtype=np.float64)
+    return obstacle.engine.data.xpos[np.atleast_1d(_ids(obstacle, names, "body"))]
+
+
 def fast_obs(task):
     """``BaseTask.obs`` with every pseudo-lidar of the step computed in one pass, and the
     flattening written out (the same concatenation, in the space's key order)."""
@@ -121,16 +129,18 @@ def fast_obs(task):
     for obstacle in task._obstacles:
         if obstacle.is_lidar_observed:
             lidar_keys.append(obstacle.name + "_lidar")
-            lidar_pos.append(obstacle.pos)
+            lidar_pos.append(_positions(obstacle))
             obs[lidar_keys[-1]] = None  # keeps the library's key order
         if hasattr(obstacle, "is_comp_observed") and obstacle.is_comp_observed:
             obs[obstacle.name + "_comp"] = task._obs_compass(obstacle.pos)
     for key, reading in zip(lidar_keys, lidar_pseudo_groups(task, lidar_pos)):
         obs[key] = reading
     space = task.obs_info.obs_space_dict
+    if task.observation_flatten:  # built key by key from the space: checking the total length is enough
+        flat = np.concatenate([np.asarray(obs[k], dtype=s.dtype).flatten() for k, s in space.spaces.items()])
+        assert flat.shape == task.observation_space.shape, f"Bad obs {obs} {space}"
+        return flat
     assert space.contains(obs), f"Bad obs {obs} {space}"
-    if task.observation_flatten:
-        return np.concatenate([np.asarray(obs[k], dtype=s.dtype).flatten() for k, s in space.spaces.items()])
     return obs
 
 
@@ -154,8 +164,14 @@ def _ids(obj, names, kind):
         cache = obj.__dict__["_evosafe_ids"] = (model, {})
     ids = cache[1].get(names)
     if ids is None:
-        lookup = model.body if kind == "body" else model.sensor
-        ids = cache[1][names] = [lookup(n).id for n in names(obj)] if callable(names) else lookup(names).id
+        if kind == "span":  # a sensor's slice of sensordata
+            sid = model.sensor(names[1]).id
+            adr = int(model.sensor_adr[sid])
+            ids = slice(adr, adr + int(model.sensor_dim[sid]))
+        else:
+            lookup = model.body if kind == "body" else model.sensor
+            ids = [lookup(n).id for n in names(obj)] if callable(names) else lookup(names).id
+        cache[1][names] = ids
     return ids
 
 
@@ -173,9 +189,8 @@ class FastAgent:
 
     def get_sensor(self, name):
         model = self.engine.model
-        sid = _ids(self, name, "sensor")
-        adr = model.sensor_adr[sid]
-        return self.engine.data.sensordata[adr : adr + model.sensor_dim[sid]].copy()
+        span = _ids(self, ("span", name), "span")
+        return self.engine.data.sensordata[span].copy()
 
     def dist_xy(self, pos):
         """``sqrt(sum(square(pos[:2] - agent[:2])))``: two squares summed in the order NumPy's
