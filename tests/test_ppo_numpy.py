@@ -97,17 +97,24 @@ def test_a_whole_update_equals_the_torch_backends(algo):
 
 def test_numpy_backend_trains_to_the_torch_backends_quality(tmp_path):
     # Same task, same seeds, both backends: the runs are not bit-identical (float32 rounding),
-    # so the check is on what they learn: PPO on TurtleBot3Nav-v0 from a return near 0.
+    # so the check is on what they learn: PPO on TurtleBot3Nav-v0, 12 epochs, two seeds.
+    import csv
+
     import evosafe
 
-    rets = {}
+    final, early = {}, {}
     for backend in ("torch", "numpy"):
-        rets[backend] = [evosafe.train(algo="ppo", env="TurtleBot3Nav-v0", steps=98_304, seed=s,
-                                       run_dir=str(tmp_path / f"{backend}-{s}"), update_backend=backend,
-                                       batch_size=256).ret for s in (0, 1)]
-    t, n = np.mean(rets["torch"]), np.mean(rets["numpy"])
-    assert t > 2.0 and n > 2.0  # both learnt (a random policy's return is about 0)
-    assert abs(n - t) < 0.25 * abs(t) + 0.5, rets
+        for s in (0, 1):
+            run = tmp_path / f"{backend}-{s}"
+            final.setdefault(backend, []).append(evosafe.train(
+                algo="ppo", env="TurtleBot3Nav-v0", steps=98_304, seed=s, run_dir=str(run), update_backend=backend,
+                batch_size=256).ret)
+            rets = [float(r["Metrics/EpRet"]) for r in csv.DictReader(open(run / "progress.csv"))]
+            early.setdefault(backend, []).append(next(r for r in rets if np.isfinite(r)))  # the first epochs' policy
+    t, n = np.mean(final["torch"]), np.mean(final["numpy"])
+    for backend in final:  # both learnt: the return rose well above the first episodes'
+        assert np.mean(final[backend]) > np.mean(early[backend]) + 0.5, (final, early)
+    assert abs(n - t) < 0.2 * abs(t) + 0.3, final
 
 
 def test_cpo_refuses_the_numpy_backend():
