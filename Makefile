@@ -25,10 +25,12 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# OMNISAFE_PY=path/to/omnisafe-venv/bin/python adds OmniSafe 0.5.0 beside us (../shared/peers/omnisafe/).
 bench: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py
 	$(BIN)/python benchmarks/train_throughput.py
 	$(BIN)/python benchmarks/evolution_speed.py
+	$(if $(OMNISAFE_PY),$(BIN)/python benchmarks/omnisafe_side_by_side.py --omnisafe $(OMNISAFE_PY))
 
 clean:
 	rm -rf $(VENV) demo-out .pytest_cache

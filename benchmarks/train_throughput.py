@@ -8,7 +8,9 @@ i.e. the evolution's evaluation steps are counted for SM-PPO. Settings:
   64x64 networks; PPO, and SM-PPO at its defaults (a generation every 10 epochs: 11 individuals
   x 5 episodes x 1000 steps, i.e. 55,000 evaluation steps per 81,920 training steps);
 * SafetyPointGoal1-v0 with OmniSafe's reference settings: 1 env, 2000 steps per epoch,
-  40 update passes, minibatch 64 (OmniSafe 0.5.0 measured 104 env-steps/s here).
+  40 update passes, minibatch 64 (``benchmarks/omnisafe_side_by_side.py`` measures OmniSafe 0.5.0
+  beside it in one run);
+* each with the default torch update and, for PPO, the NumPy one (``--update-backend numpy``).
 
     python benchmarks/train_throughput.py [--quick]
 """
@@ -27,9 +29,14 @@ ROWS = [
      ["--env", "TurtleBot3Nav-v0"], 8192 * 12, 10_000),
     ("SM-PPO, TurtleBot3Nav-v0, preset, defaults, evaluation steps included",
      ["--algo", "sm-ppo", "--env", "TurtleBot3Nav-v0"], 8192 * 40, 20_000),
+    ("TurtleBot3Nav-v0, preset, update_backend numpy",
+     ["--env", "TurtleBot3Nav-v0", "--update-backend", "numpy"], 8192 * 12, 10_000),
     ("SafetyPointGoal1-v0, 1 env, 2000/epoch, 40 passes, mb 64",
      ["--env", "SafetyPointGoal1-v0", "--num-envs", "1", "--steps-per-epoch", "2000", "--update-iters", "40",
       "--batch-size", "64"], 2000 * 5, 500),
+    ("SafetyPointGoal1-v0, same, update_backend numpy",
+     ["--env", "SafetyPointGoal1-v0", "--num-envs", "1", "--steps-per-epoch", "2000", "--update-iters", "40",
+      "--batch-size", "64", "--update-backend", "numpy"], 2000 * 5, 500),
 ]
 
 
