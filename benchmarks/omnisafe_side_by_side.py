@@ -1,7 +1,7 @@
 """Training speed beside OmniSafe 0.5.0: Lagrangian PPO on SafetyPointGoal1-v0 at OmniSafe's settings.
 
-Both libraries train the same short runs, seeds interleaved (OmniSafe seed 0, evosafe seed 0,
-OmniSafe seed 1, ...), so that a busy moment of this shared machine hits both: 1 env, 2000 steps
+Both libraries train the same short runs, seeds interleaved (OmniSafe seed 0, evosafe seed 0
+with the torch update, then with the NumPy one, OmniSafe seed 1, ...), so that a busy moment of this shared machine hits both: 1 env, 2000 steps
 per epoch, 40 update passes, minibatches of 64, one torch thread, cost limit 25. env-steps/s is
 the run's steps over its training time (OmniSafe: ``agent.learn()``; evosafe: ``Time/Total`` of
 progress.csv; interpreter start-up and environment construction excluded from both).
@@ -50,12 +50,12 @@ def omnisafe_rate(python, seed, steps, tmp):
     return steps / float(m.group(1))
 
 
-def evosafe_rate(seed, steps, tmp):
-    run_dir = os.path.join(tmp, f"evosafe-{seed}")
+def evosafe_rate(seed, steps, tmp, backend):
+    run_dir = os.path.join(tmp, f"evosafe-{backend}-{seed}")
     cmd = [sys.executable, "-m", "evosafe.cli", "train", "--algo", "ppo-lag", "--env", "SafetyPointGoal1-v0",
            "--num-envs", "1", "--steps-per-epoch", "2000", "--update-iters", "40", "--batch-size", "64",
            "--cost-limit", "25", "--torch-threads", "1", "--seed", str(seed), "--steps", str(steps),
-           "--run-dir", run_dir, "--no-progress"]
+           "--update-backend", backend, "--run-dir", run_dir, "--no-progress"]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, env={**os.environ, "OMP_NUM_THREADS": "1"})
     rows = list(csv.DictReader(open(os.path.join(run_dir, "progress.csv"))))
     return int(rows[-1]["TotalEnvSteps"]) / float(rows[-1]["Time/Total"])
@@ -67,22 +67,26 @@ def main():
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=10_000)
     args = ap.parse_args()
-    omni, ours = [], []
+    omni, ours, ours_np = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(args.seeds):
             omni.append(omnisafe_rate(args.omnisafe, seed, args.steps, tmp))
-            ours.append(evosafe_rate(seed, args.steps, tmp))
+            ours.append(evosafe_rate(seed, args.steps, tmp, "torch"))
+            ours_np.append(evosafe_rate(seed, args.steps, tmp, "numpy"))
     print(f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}; {args.steps} steps per run, seeds "
           f"0-{args.seeds - 1} interleaved")
     print()
     print("| library | env-steps/s per seed | median |")
     print("|---|---|---:|")
-    for name, rates in (("OmniSafe 0.5.0 PPOLag", omni), ("evosafe ppo-lag", ours)):
+    rows = (("OmniSafe 0.5.0 PPOLag", omni), ("evosafe ppo-lag (torch update, the default)", ours),
+            ("evosafe ppo-lag, --update-backend numpy", ours_np))
+    for name, rates in rows:
         print(f"| {name} | {', '.join(f'{r:,.0f}' for r in rates)} | {statistics.median(rates):,.0f} |")
     print()
-    ratio = statistics.median(ours) / statistics.median(omni)
-    print(f"| target | measured | met |\n|---|---:|:-:|\n| evosafe >= 15 x OmniSafe | {ratio:.1f} x | "
-          f"{'yes' if ratio >= 15 else 'NO'} |")
+    print("| target | measured | met |\n|---|---:|:-:|")
+    for name, rates in rows[1:]:
+        ratio = statistics.median(rates) / statistics.median(omni)
+        print(f"| {name} >= 15 x OmniSafe | {ratio:.1f} x | {'yes' if ratio >= 15 else 'NO'} |")
 
 
 if __name__ == "__main__":

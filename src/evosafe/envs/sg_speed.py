@@ -113,7 +113,7 @@ def lidar_pseudo_groups(task, groups) -> list:
 
 def _positions(obstacle):
     """``np.array(obstacle.pos, ndmin=2)``: for the obstacles with cached body ids, one gather."""
-    names = _BODIES.get(type(obstacle).__mro__[1].__name__) if type(obstacle).__name__.startswith("Fast") else None
+    names = getattr(type(obstacle), "_evosafe_bodies", None)
     if names is None:
         return np.array(obstacle.pos, ndmin=2, dtype=np.float64)
     return obstacle.engine.data.xpos[np.atleast_1d(_ids(obstacle, names, "body"))]
@@ -188,7 +188,6 @@ class FastAgent:
         return self.engine.data.xmat[_ids(self, "agent", "body")].copy().reshape(3, -1)
 
     def get_sensor(self, name):
-        model = self.engine.model
         span = _ids(self, ("span", name), "span")
         return self.engine.data.sensordata[span].copy()
 
@@ -225,7 +224,7 @@ def _fast_pos_class(cls, names):
             return xpos[ids].copy()
         return [xpos[i].copy() for i in ids]
 
-    members = {"pos": property(pos), "__module__": cls.__module__}
+    members = {"pos": property(pos), "__module__": cls.__module__, "_evosafe_bodies": names}
     if cls.__name__ == "Hazards":
         members["cal_cost"] = lambda self: _hazards_cost(self, names)
     return type(f"Fast{cls.__name__}", (cls,), members)
