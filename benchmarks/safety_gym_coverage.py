@@ -70,7 +70,9 @@ def main() -> int:
     t0 = time.perf_counter()
     for env_id in ids:
         try:
-            outcome[env_id] = try_one(env_id, args.steps, args.train)
+            with warnings.catch_warnings():  # the v0 velocity ids' deprecation notes, once per id
+                warnings.simplefilter("ignore")
+                outcome[env_id] = try_one(env_id, args.steps, args.train)
         except Exception as e:  # noqa: BLE001 - a traceback a user would have seen: counted as a failure
             outcome[env_id] = ("failed", f"{type(e).__name__}: {e}")
     by_family = collections.defaultdict(collections.Counter)
@@ -78,7 +80,7 @@ def main() -> int:
     for env_id, (what, why) in outcome.items():
         by_family[family(env_id)][what] += 1
         if what != "works":
-            reasons[(what, re.sub(r"Safety\w+-v\d", "<id>", why)[:160])] += 1
+            reasons[(what, re.sub(r"Safety\w+-v\d", "<id>", why)[:260])] += 1
     n = collections.Counter(w for w, _ in outcome.values())
     print(f"{len(ids)} Safety-Gymnasium ids ({'built, reset, ' + str(args.steps) + ' steps' + (', trained' if args.train else '')}; "
           f"{time.perf_counter() - t0:.0f} s): {n['works']} work, {n['refused']} refused, {n['failed']} failed")

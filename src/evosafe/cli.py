@@ -79,7 +79,8 @@ def cmd_envs(args) -> int:
         for name in ids:
             print(f"  {name}" + ("  (refused)" if refused[name] else ""))
     else:
-        print("Safety-Gymnasium: any Safety-Gymnasium id, e.g. SafetyPointGoal1-v0, SafetyDoggoGoal1-v0 (--all lists them)")
+        print("Safety-Gymnasium: every id with a vector observation, e.g. SafetyPointGoal1-v0, SafetyDoggoGoal1-v0, "
+              "SafetyHalfCheetahVelocity-v1 (--all lists them; Vision and Debug ids are refused)")
     print("Gymnasium: any registered id or entry point package.module:factory with continuous actions and a cost "
           "(info[\"cost\"], a six-value step, or --env-options cost_key=KEY)")
     return 0

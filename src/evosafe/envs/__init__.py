@@ -14,8 +14,10 @@ EVOSAFE_ENVS = {"TurtleBot3Nav-v0": TurtleBot3NavVecEnv}
 def make_env(env_id: str, num_envs: int = 1, seed=None, **options) -> VecEnv:
     """A vector environment of ``num_envs`` copies of ``env_id``.
 
-    ``env_id`` is ``TurtleBot3Nav-v0`` (evosafe's own simulator), any Safety-Gymnasium id such as
-    ``SafetyDoggoGoal1-v0``, any id registered with Gymnasium, or an entry point
+    ``env_id`` is ``TurtleBot3Nav-v0`` (evosafe's own simulator), a Safety-Gymnasium id such as
+    ``SafetyDoggoGoal1-v0`` (every one with a vector observation; the Vision and Debug ids are
+    refused, see :func:`~evosafe.envs.safety_gymnasium.unsupported_reason`), any id registered
+    with Gymnasium, or an entry point
     ``package.module:factory`` (see :mod:`evosafe.envs.gym` for how the cost is found there).
     ``seed`` is an int or one int per env. ``options`` are the task's options (see
     :class:`~evosafe.envs.turtlebot3.TurtleBot3Config`,
