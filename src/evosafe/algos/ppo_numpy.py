@@ -90,6 +90,9 @@ class NumpyPPOUpdate:
         self.gWc, self.gbc = gc[:n], gc[n:]
         self.m = [_Flat(self.actor_tensors), _Flat(self.critic_tensors)]
         self.v = [_Flat(self.actor_tensors), _Flat(self.critic_tensors)]
+        self.S = [np.empty((3,) + w.shape[1:], np.float32) for w in self.Wc[:-1]]  # see stacked_weights
+        self.c = [np.empty((3, 1, w.shape[-1]), np.float32) for w in self.Wc[:-1]]
+        self.g_h = np.empty((3, cfg.batch_size, self.Wc[-1].shape[1]), np.float32)
 
     # -- the optimizer's state, to and from torch.optim.Adam's ------------------------------
     def _load_optimizer(self):
@@ -128,12 +131,15 @@ class NumpyPPOUpdate:
             hs.append(self.act(z) if i < len(self.W) - 1 else z)
         return hs
 
-    def critic_forward(self, x):
-        hs = [x]
-        for i, (w, b) in enumerate(zip(self.Wc, self.bc)):
-            z = np.matmul(hs[-1], w) + b
-            hs.append(self.act(z) if i < len(self.Wc) - 1 else z)
-        return hs
+    def stacked_weights(self):
+        """The hidden layers of the policy and both critics as (3, in, out) stacks (index 0 the
+        policy, 1 and 2 the critics): they share the input and the layer sizes, so each layer is
+        one batched product forward and two backward."""
+        for i, (S, c) in enumerate(zip(self.S, self.c)):
+            S[0] = self.W[i].T
+            S[1:] = self.Wc[i]
+            c[0, 0] = self.b[i]
+            c[1:] = self.bc[i]
 
     def log_prob(self, mu, actions):
         z = (actions - mu) * np.exp(-self.log_std)
@@ -145,19 +151,17 @@ class NumpyPPOUpdate:
         gradient buffers (critics' L2 penalty included; not clipped)."""
         cfg, algo = self.algo.cfg, self.algo
         x, B = mb["obs"], mb["obs"].shape[0]
+        self.stacked_weights()
+        hs = [x]  # hidden activations, (3, B, h) after the first layer
+        for S, c in zip(self.S, self.c):
+            hs.append(self.act(np.matmul(hs[-1], S) + c))
+        h = hs[-1]
+        mu = h[0] @ self.W[-1].T + self.b[-1]
+        v = (np.matmul(h[1:], self.Wc[-1]) + self.bc[-1])[:, :, 0]
         # critics: mean squared errors of V_R and V_C
-        hc = self.critic_forward(x)
-        v = hc[-1][:, :, 0]
         err = v - np.stack([mb["ret_r"], mb["ret_c"]])
-        loss_r, loss_c = float((err[0] * err[0]).mean()), float((err[1] * err[1]).mean())
-        g = (np.float32(2.0 / B) * err)[:, :, None]
-        for i in range(len(self.Wc) - 1, -1, -1):
-            np.matmul(hc[i].transpose(0, 2, 1) if hc[i].ndim == 3 else hc[i].T, g, out=self.gWc[i])
-            self.gbc[i][...] = g.sum(1, keepdims=True)
-            if i:
-                g = np.matmul(g, self.Wc[i].transpose(0, 2, 1)) * self.dact(hc[i])
-        if cfg.critic_norm_coef > 0:
-            self.g_critic.vec += np.float32(2 * cfg.critic_norm_coef) * self.p_critic.vec
+        loss_r, loss_c = float(np.dot(err[0], err[0])) / B, float(np.dot(err[1], err[1])) / B
+        g_v = (np.float32(2.0 / B) * err)[:, :, None]
         # policy: clipped surrogate on the algorithm's advantage, minus the entropy bonus
         adv_r = mb["adv_r"]
         adv_c = mb.get("adv_c")
@@ -165,26 +169,37 @@ class NumpyPPOUpdate:
             adv_r = _standardize(adv_r)
             adv_c = _standardize(adv_c) if adv_c is not None else None
         adv = np.asarray(algo.policy_advantage(adv_r, adv_c), np.float32)
-        ha = self.actor_forward(x)
-        logp, z = self.log_prob(ha[-1], mb["actions"])
+        logp, z = self.log_prob(mu, mb["actions"])
         ratio = np.exp(logp - mb["logp"])
-        clipped = np.clip(ratio, 1.0 - cfg.clip, 1.0 + cfg.clip)
-        s1, s2 = ratio * adv, clipped * adv
-        surr = np.minimum(s1, s2)
+        lo, hi = 1.0 - cfg.clip, 1.0 + cfg.clip
+        s1, s2 = ratio * adv, np.clip(ratio, lo, hi) * adv
         entropy = float((0.5 + 0.5 * math.log(2 * math.pi) + self.log_std.astype(np.float64)).sum())
-        loss_pi = float(-surr.mean()) - cfg.entropy_coef * entropy
+        loss_pi = -float(np.minimum(s1, s2).mean()) - cfg.entropy_coef * entropy
         w1 = np.where(s1 < s2, 1.0, np.where(s1 == s2, 0.5, 0.0)).astype(np.float32)
-        inside = (ratio >= 1.0 - cfg.clip) & (ratio <= 1.0 + cfg.clip)
-        g_ratio = np.float32(-1.0 / B) * adv * (w1 + (1.0 - w1) * inside)
-        g_logp = g_ratio * ratio
-        inv_std = np.exp(-self.log_std)
+        g_logp = np.float32(-1.0 / B) * adv * (w1 + (1.0 - w1) * ((ratio >= lo) & (ratio <= hi))) * ratio
         self.g_log_std[...] = (g_logp[:, None] * (z * z - 1.0)).sum(0) - np.float32(cfg.entropy_coef)
-        g = g_logp[:, None] * z * inv_std
-        for i in range(len(self.W) - 1, -1, -1):
-            np.matmul(g.T, ha[i], out=self.gW[i])
-            self.gb[i][...] = g.sum(0)
+        g_mu = g_logp[:, None] * z * np.exp(-self.log_std)
+        # output layers, then the stacked hidden layers top-down
+        np.matmul(g_mu.T, h[0], out=self.gW[-1])
+        self.gb[-1][...] = g_mu.sum(0)
+        np.matmul(h[1:].transpose(0, 2, 1), g_v, out=self.gWc[-1])
+        self.gbc[-1][...] = g_v.sum(1, keepdims=True)
+        g = self.g_h
+        np.matmul(g_mu, self.W[-1], out=g[0])
+        np.matmul(g_v, self.Wc[-1].transpose(0, 2, 1), out=g[1:])
+        for i in range(len(self.S) - 1, -1, -1):
+            g = g * self.dact(hs[i + 1])
+            below = hs[i]
+            gS = np.matmul(below.transpose(0, 2, 1) if below.ndim == 3 else below.T, g)
+            self.gW[i][...] = gS[0].T
+            self.gWc[i][...] = gS[1:]
+            gc = g.sum(1)
+            self.gb[i][...] = gc[0]
+            self.gbc[i][...] = gc[1:, None, :]
             if i:
-                g = (g @ self.W[i]) * self.dact(ha[i])
+                g = np.matmul(g, self.S[i].transpose(0, 2, 1))
+        if cfg.critic_norm_coef > 0:
+            self.g_critic.vec += np.float32(2 * cfg.critic_norm_coef) * self.p_critic.vec
         if not all(math.isfinite(t) for t in (loss_r, loss_c, loss_pi)):
             from ..errors import NonFinite
 
