@@ -2,8 +2,9 @@
 
 At OmniSafe's settings (minibatches of 64, 40 passes over 2,000 steps: about 1,250 Adam steps an
 epoch) the update costs about 2 ms a minibatch in torch, and nearly all of it is per-operation
-overhead: three 64x64 networks do about 2 MFLOP a step. Here each minibatch step is the same
-mathematics in about 80 NumPy calls on flat parameter buffers:
+overhead: three 64x64 networks do about 4 M multiply-adds a step. Here each minibatch step is the
+same mathematics in about 60 NumPy calls on flat parameter buffers, the hidden layers of the three
+networks stacked into one batched product per layer (740 us a step here against torch's 2.1 ms):
 
 * the policy ``f_theta`` and both critics forward (tanh or ReLU), the Gaussian log-likelihood,
   the clipped surrogate on :meth:`PPO.policy_advantage` (PPO, Lagrangian PPO and IPO alike), the
