@@ -6,7 +6,7 @@ actions (finite observations, rewards and costs checked); ``--train`` also train
 ``EvosafeError`` (one line on the command line, exit status 2); anything else is a failure, and
 the script exits 1 if there is one.
 
-    python benchmarks/safety_gym_coverage.py [--steps 50] [--train] [--only SUBSTRING]
+    python benchmarks/safety_gym_coverage.py [--steps 50] [--train] [--only SUBSTRING] [--gymnasium-ids]
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import numpy as np
 
 def family(env_id: str) -> str:
     """``SafetyCarGoal1Vision-v0`` -> ``Goal Vision``; the velocity ids -> ``Velocity``."""
+    env_id = env_id.replace("Gymnasium-v", "-v")
     if "Velocity" in env_id:
         return "Velocity"
     m = re.match(r"Safety(Point|Car|Racecar|Ant|Doggo)([A-Za-z]+?)\d(Vision|Debug)?-v\d", env_id)
@@ -61,11 +62,18 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=50, help="random steps per id (default 50)")
     ap.add_argument("--train", action="store_true", help="also train two short epochs on every id that steps")
     ap.add_argument("--only", default="", help="only the ids containing this text")
+    ap.add_argument("--gymnasium-ids", action="store_true",
+                    help="the library's ...Gymnasium-v* conversions of its ids instead (registered with Gymnasium)")
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
     from evosafe.envs.safety_gymnasium import safety_gym_ids
 
-    ids = [i for i in safety_gym_ids() if args.only in i]
+    ids = safety_gym_ids()
+    if args.gymnasium_ids:
+        import gymnasium
+
+        ids = sorted(k for k in gymnasium.registry if k.startswith("Safety") and "Gymnasium-v" in k)
+    ids = [i for i in ids if args.only in i]
     outcome = {}
     t0 = time.perf_counter()
     for env_id in ids:

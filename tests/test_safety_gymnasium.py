@@ -252,6 +252,21 @@ def test_vision_and_debug_ids_are_refused_naming_why(env_id, words, tmp_path):
     assert not run.exists()
 
 
+def test_gymnasium_conversions_train_or_are_refused_like_their_ids():
+    # safety-gymnasium also registers each id's Gymnasium conversion (five-value step, cost in
+    # info): the vector ones go through the Gymnasium adapter, Vision and Debug ones are refused
+    env = make_env("SafetyPointGoal1Gymnasium-v0", seed=0)
+    obs, _ = env.reset()
+    assert obs.shape == (1, 60)
+    _, r, c, *_ = env.step(np.zeros((1, 2)))
+    assert np.isfinite(r).all() and c[0] >= 0
+    env.close()
+    with pytest.raises(EvosafeError, match="SafetyPointGoal1VisionGymnasium-v0 observes a 256x256x3"):
+        make_env("SafetyPointGoal1VisionGymnasium-v0")
+    with pytest.raises(EvosafeError, match="SafetyCarGoal1DebugGymnasium-v0 takes its actions from the keyboard"):
+        make_env("SafetyCarGoal1DebugGymnasium-v0")
+
+
 def test_library_failures_become_one_line_naming_the_id(monkeypatch):
     sg = sgmod.import_safety_gymnasium()
 

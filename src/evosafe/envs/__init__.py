@@ -31,10 +31,13 @@ def make_env(env_id: str, num_envs: int = 1, seed=None, **options) -> VecEnv:
     if env_id in EVOSAFE_ENVS:
         return EVOSAFE_ENVS[env_id](num_envs=num_envs, seed=seed, **options)
     if env_id.startswith("Safety") and ":" not in env_id:
-        from .safety_gymnasium import SafetyGymVecEnv, safety_gym_ids
+        from .safety_gymnasium import SafetyGymVecEnv, safety_gym_ids, unsupported_reason
 
         if env_id in safety_gym_ids():
             return SafetyGymVecEnv(env_id, num_envs=num_envs, seed=seed, **options)
+        reason = unsupported_reason(env_id)  # the library's ...Gymnasium-v* conversions of its ids
+        if reason:
+            raise EvosafeError(f"not supported: {reason}")
     from .gym import GymVecEnv, is_gym_id
 
     if is_gym_id(env_id):

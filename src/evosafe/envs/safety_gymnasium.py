@@ -187,7 +187,9 @@ def safety_gym_ids() -> list[str]:
 def unsupported_reason(env_id: str) -> str | None:
     """Why evosafe refuses a registered Safety-Gymnasium id, or None when it trains on it.
 
-    Two families are refused, read from the id's registered config (not guessed from its name):
+    Two families are refused, read from the id's registered config (not guessed from its name),
+    and so are their ``...Gymnasium-v*`` conversions, which safety-gymnasium registers with
+    Gymnasium beside them:
 
     * **Vision** (``observe_vision``): the observation is a Dict holding a 256 x 256 x 3 RGB
       camera image under ``vision``, rendered with OpenGL at every step. evosafe's policies are
