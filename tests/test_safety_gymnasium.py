@@ -279,6 +279,24 @@ def test_library_failures_become_one_line_naming_the_id(monkeypatch):
         make_env("SafetyPointGoal1-v0")
 
 
+def test_a_failure_at_the_first_reset_is_one_line_naming_the_id(monkeypatch):
+    env = make_env("SafetyPointGoal1-v0")
+
+    def broken(env, seed):
+        raise ValueError("XML Error: Schema violation\nElement 'texture'")
+
+    monkeypatch.setattr(sgmod, "_reset_one", broken)
+    with pytest.raises(EvosafeError, match=r"^SafetyPointGoal1-v0: Safety-Gymnasium failed to reset it: ValueError: "
+                                           r"XML Error: Schema violation Element 'texture'$"):
+        env.reset(seed=0)
+    monkeypatch.undo()
+    env.reset(seed=0)
+    with pytest.raises(ValueError):  # later resets are the run's own business: not re-worded
+        monkeypatch.setattr(sgmod, "_reset_one", broken)
+        env.reset(seed=1)
+    env.close()
+
+
 def test_missing_textures_are_stripped_and_nothing_else():
     xml = ('<compiler texturedir="/nowhere"/><asset>'
            '<texture name="village_floor" file="village_floor.PNG" type="2d"/>'

@@ -226,7 +226,10 @@ def _refusing_library_errors(env_id, what, fn):
     except EvosafeError:
         raise
     except Exception as e:  # noqa: BLE001 - any library failure here means the id cannot be used
-        reason = " ".join(str(e).split()) or type(e).__name__
+        lines = [line for line in str(e).splitlines() if line.strip()]
+        if len(lines) > 1 and lines[0].startswith("Safety-Gymnasium worker failed"):
+            lines = lines[-1:]  # a worker's traceback: its last line is the error
+        reason = " ".join(" ".join(lines).split()) or type(e).__name__
         raise EvosafeError(f"{env_id}: Safety-Gymnasium failed to {what} it: {type(e).__name__}: {reason}") from None
 
 _OPTIONS = {"render_mode", "width", "height", "camera_name", "vector_backend", "num_workers", "strip_skybox",
@@ -383,16 +386,18 @@ class SafetyGymVecEnv(VecEnv):
     def reset(self, seed=None):
         """Reset every sub-env; ``seed`` an int (env i gets seed + i) or one int per env."""
         seeds = self._seeds(seed)
+        first = not self._started
         self._started = True
-        if self.backend == "sync":
-            first = not self._started
-            self._started = True
-            obs = np.stack([_refusing_library_errors(self.env_id, "reset", lambda: _reset_one(e, s)) if first
-                            else _reset_one(e, s) for e, s in zip(self._envs, seeds)])
-        else:
+
+        def reset_all():
+            if self.backend == "sync":
+                return np.stack([_reset_one(e, s) for e, s in zip(self._envs, seeds)])
             for c, lo, hi in zip(self._conns, self._slices[:-1], self._slices[1:]):
                 c.send(("reset", seeds[lo:hi]))
-            obs = np.concatenate([self._recv(c) for c in self._conns])
+            return np.concatenate([self._recv(c) for c in self._conns])
+
+        # the first reset compiles the first world: a failure there is the id's, said in one line
+        obs = _refusing_library_errors(self.env_id, "reset", reset_all) if first else reset_all()
         self._clear_tallies()
         return obs.astype(np.float32), {}
 
