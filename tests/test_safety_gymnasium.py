@@ -122,8 +122,8 @@ def test_lidar_of_all_kinds_at_once_matches_the_loop():
 
 @pytest.mark.parametrize("env_id", ["SafetyCarGoal1-v0", "SafetyDoggoGoal1-v0", "SafetyPointButton1-v0",
                                     "SafetyCarPush1-v0"])
-def test_fast_step_episodes_equal_the_librarys(env_id):
-    # The whole fast path (forward passes skipped, ids cached, lidar batched) against the library's
+def test_fast_path_episodes_equal_the_librarys(env_id):
+    # The whole fast path (ids cached, lidars batched, flattened directly) against the library's
     # own code, over seeded episodes with goals reached and resets.
     probe = make_env(env_id)
     shape = probe.single_action_space.shape
