@@ -28,7 +28,7 @@ import yaml
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(ROOT, "docs", "results")
 NOT_TABLES = {"README.md", "protocol.md"}
-PLOT_OPTIONS = {"algos", "baseline", "last_k"}
+PLOT_OPTIONS = {"algos", "baseline", "last_k", "at_steps"}
 
 
 class Problem(Exception):
@@ -90,7 +90,8 @@ def recompute(results: str, entry: dict, scratch: str) -> None:
 
     logs = os.path.join(results, entry["logs"])
     plot = dict(entry.get("plot") or {})
-    api.plot(logs, out=scratch, algos=plot.get("algos"), baseline=plot.get("baseline"), last_k=plot.get("last_k"))
+    api.plot(logs, out=scratch, algos=plot.get("algos"), baseline=plot.get("baseline"), last_k=plot.get("last_k"),
+             at_steps=plot.get("at_steps"))
 
 
 def check(results: str = RESULTS, write: bool = False, echo=print) -> list[str]:

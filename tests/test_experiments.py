@@ -610,3 +610,31 @@ def test_committed_tables_are_recomputed_from_the_committed_logs(label, runs, ta
     committed = open(os.path.join(root, "docs", "results", table), encoding="utf-8").read().splitlines()
     rows = [line for line in out if line.startswith(f"| {label} |")]
     assert rows and all(line in committed for line in rows), "\n".join(rows)
+
+
+def test_plot_reads_runs_of_different_lengths_at_one_budget(tmp_path):
+    """Runs still in progress end at different env steps: the table says so (and warns), and
+    --at-steps compares them at one budget (numbers worked out by hand)."""
+    for algo, epochs in (("ppo", 30), ("sm", 20)):
+        d = tmp_path / algo / "E-v0" / "seed-0"
+        d.mkdir(parents=True)
+        with open(d / "progress.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["Train/Epoch", "TotalEnvSteps", "Metrics/EpRet", "Metrics/EpCost"])
+            for e in range(epochs):  # cost 100 - e, return e: the later epochs are better
+                w.writerow([e, 1000 * (e + 1), float(e), 100.0 - e])
+    with pytest.warns(UserWarning, match="end at different env steps"):
+        md, _ = analyse(str(tmp_path))
+    assert "The runs end at different env steps (ppo 30,000; sm 20,000)." in md
+    rows = {r["algorithm"]: r for r in csv.DictReader(open(tmp_path / "results.csv"))}
+    assert float(rows["ppo"]["cost_mean"]) == pytest.approx(100 - 24.5)  # epochs 20-29
+    md, _ = analyse(str(tmp_path), at_steps=20_500)  # both read to epoch 19 (20,000 steps): no warning
+    assert "Every run read up to 20,500 env steps." in md and "different env steps" not in md
+    rows = {r["algorithm"]: r for r in csv.DictReader(open(tmp_path / "results.csv"))}
+    assert float(rows["ppo"]["cost_mean"]) == float(rows["sm"]["cost_mean"]) == pytest.approx(100 - 14.5)
+    assert float(rows["ppo"]["return_mean"]) == pytest.approx(14.5)
+    with pytest.raises(EvosafeError, match="no run has an epoch that ends at or before it"):
+        analyse(str(tmp_path), at_steps=999)
+    r = subprocess.run([sys.executable, "-m", "evosafe.cli", "plot", str(tmp_path), "--at-steps", "0"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--at-steps" in r.stderr and "Traceback" not in r.stderr

@@ -7,7 +7,7 @@
 #   tables:  the published files, relative to docs/results
 #   logs:    the folder of committed run logs (config.yaml, progress.csv[.gz], evolution.csv[.gz]),
 #            or a tune study's folder (its journal, trials.csv and reference.csv are its logs)
-#   plot:    the `evosafe plot` options that give the tables (algos, baseline, last_k)
+#   plot:    the `evosafe plot` options that give the tables (algos, baseline, last_k, at_steps)
 #   script:  instead of plot, an analysis script and its arguments (paths under {results}) whose
 #            standard output is the one table named
 #   lost:    instead of logs, for a table whose runs' logs were not kept: what is gone and where

@@ -227,15 +227,16 @@ def tune(experiment: str, out: str | None = None, *, trials: int | None = None, 
 
 
 def plot(exp_dir: str, *, last_k: int | None = None, reference=None, out: str | None = None, algos=None,
-         baseline: str | None = None):
+         baseline: str | None = None, at_steps: int | None = None):
     """Figures and the table of an experiment (or tune) folder (``evosafe plot``); returns the
-    Markdown text and the paths written."""
+    Markdown text and the paths written. ``at_steps`` reads every run only up to that many env
+    steps (runs in progress, or of different lengths, compared at one budget)."""
     from .experiments.analysis import analyse
     from .experiments.tune import is_tune_dir, plot_tune
 
     if is_tune_dir(exp_dir):
         return plot_tune(exp_dir, out)
-    return analyse(exp_dir, last_k, reference, out, list(algos) if algos else None, baseline)
+    return analyse(exp_dir, last_k, reference, out, list(algos) if algos else None, baseline, at_steps)
 
 
 def make_backend(backend: str, workers: int | None, address: str | None = None, cpus_per_run: float = 1.0):

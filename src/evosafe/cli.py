@@ -220,7 +220,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("exp_dir")
     pl.add_argument("--last-k", type=_int(1), default=None, help="epochs averaged for 'at convergence' (default: 10)")
     pl.add_argument("--reference", type=_finite(), nargs=2, metavar=("COST", "RETURN"), default=None,
-                    help="hypervolume reference point (default: worst cost and return over the runs)")
+                    help="hypervolume reference point (default: the experiment file's analysis.reference_point; "
+                         "without one the table has no hypervolume column)")
+    pl.add_argument("--at-steps", type=_int(1), default=None, metavar="STEPS",
+                    help="read every run only up to this many env steps, so runs in progress or of different "
+                         "lengths are compared at one budget (default: each run's whole log)")
     pl.add_argument("--algos", default="", help="comma-separated algorithm names to include (default: all)")
     pl.add_argument("--baseline", default=None, help="algorithm the others are compared with (default: ppo if present)")
     pl.add_argument("--out", default="", help="where to write (default: the experiment folder)")
@@ -329,7 +333,7 @@ def cmd_plot(args) -> int:
 
     algos = [a for a in args.algos.split(",") if a] or None
     md, paths = plot(args.exp_dir, last_k=args.last_k, reference=args.reference, out=args.out or None, algos=algos,
-                     baseline=args.baseline)
+                     baseline=args.baseline, at_steps=args.at_steps)
     print(md)
     print()
     for p in paths:

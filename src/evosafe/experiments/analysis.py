@@ -12,11 +12,13 @@ sweeps, or ``<group>/<seed dir>`` for anything else (OmniSafe's ``<algo>-{<env>}
 Outputs, per environment: ``pareto-<env>.png/.svg`` (cost on x, return on y, every seed a point,
 each algorithm's mean with standard-error bars, the non-dominated front of the means drawn),
 ``curves-<env>.png/.svg`` (return and cost against env steps, mean and a standard-error band over
-seeds, the cost limit drawn), and ``results.md`` / ``results.csv`` (final return and cost: mean,
+seeds, the cost limit drawn; each algorithm's curve ends where its shortest seed ends), and ``results.md`` / ``results.csv`` (final return and cost: mean,
 std, 95% percentile-bootstrap interval; share of seeds under the cost limit; differences from a
 baseline, seed for seed where the seeds match; the hypervolume of the algorithm's reward-cost front
 against a reference point fixed in the experiment file, if it gives one; the revisions and
-training code the runs came from). Runs are read in one order (by group, environment and seed),
+training code the runs came from; how far the runs were read, and a warning when they end at
+different env steps). ``at_steps`` (``--at-steps``) reads every run only up to that many env steps,
+so runs still in progress, or of different lengths, are compared at one budget. Runs are read in one order (by group, environment and seed),
 so no statistic depends on the order the filesystem lists them in.
 """
 
@@ -141,6 +143,43 @@ def compare_to(groups, baseline: str):
             rows.append({"env": env, "algorithm": algo, "metric": key, "diff": float(np.mean(x) - np.mean(y)),
                          "ci": (lo, hi), "baseline": baseline, "paired": paired, "seeds": min(len(x), len(y))})
     return rows
+
+
+def read_up_to(runs, at_steps: int):
+    """Each run's rows up to ``at_steps`` env steps (``TotalEnvSteps <= at_steps``), so runs still
+    in progress, or of different lengths, are compared at one budget (``--at-steps``)."""
+    out = []
+    for r in runs:
+        if r["rows"] and "TotalEnvSteps" not in r["rows"][0]:
+            raise EvosafeError(f"{r['dir']}: progress.csv has no TotalEnvSteps column, which --at-steps needs")
+        steps = _col(r["rows"], "TotalEnvSteps")
+        rows = [row for row, s in zip(r["rows"], steps) if s <= at_steps]
+        if rows:
+            out.append({**r, "rows": rows})
+    if not out:
+        raise EvosafeError(f"--at-steps {at_steps}: no run has an epoch that ends at or before it")
+    return out
+
+
+def budget_note(runs, at_steps: int | None = None) -> tuple[str, list[str]]:
+    """The caption line saying how far the runs were read, and a warning when they end at
+    different env steps (a run still in progress, or a shorter one, compared with longer ones)."""
+    ends = defaultdict(list)
+    for r in runs:
+        s = _col(r["rows"], "TotalEnvSteps") if r["rows"] and "TotalEnvSteps" in r["rows"][0] else np.array([])
+        if np.isfinite(s).any():
+            ends[(r["env"], r["algo"])].append(int(np.nanmax(s)))
+    every = sorted({e for es in ends.values() for e in es})
+    parts = [f"Every run read up to {at_steps:,} env steps." if at_steps is not None else ""]
+    if len(every) > 1:
+        spans = [f"{algo or 'runs'}{' on ' + env if len({e for e, _ in ends}) > 1 else ''} "
+                 + (f"{min(es):,}" if min(es) == max(es) else f"{min(es):,}-{max(es):,}")
+                 for (env, algo), es in sorted(ends.items())]
+        parts.append(f"The runs end at different env steps ({'; '.join(spans)}).")
+        warn = ("the runs end at different env steps (" + "; ".join(spans) + "): compare them at one budget with "
+                "--at-steps")
+        return " ".join(p for p in parts if p), [warn]
+    return " ".join(p for p in parts if p), []
 
 
 def training_code_note(runs) -> tuple[str, list[str]]:
@@ -381,9 +420,10 @@ def plot_curves(runs, env, out_dir):
 
 
 def analyse(exp_dir: str, last_k: int | None = None, reference=None, out_dir: str | None = None,
-            algos: list[str] | None = None, baseline: str | None = None):
+            algos: list[str] | None = None, baseline: str | None = None, at_steps: int | None = None):
     """Write the figures and the table (of the ``algos`` named, default all; differences from
-    ``baseline``, default ``ppo`` when present); returns the Markdown table and the written paths."""
+    ``baseline``, default ``ppo`` when present; every run read up to ``at_steps`` env steps when
+    given); returns the Markdown table and the written paths."""
     if not os.path.isdir(exp_dir):
         raise EvosafeError(f"{exp_dir} is not a directory")
     spec = {}
@@ -402,6 +442,10 @@ def analyse(exp_dir: str, last_k: int | None = None, reference=None, out_dir: st
         if missing:
             raise EvosafeError(f"no runs of {', '.join(missing)} under {exp_dir}")
         runs = [r for r in runs if r["algo"] in algos]
+    if at_steps is not None:
+        if isinstance(at_steps, bool) or not isinstance(at_steps, int) or at_steps < 1:
+            raise EvosafeError(f"--at-steps must be a positive integer, got {at_steps!r}")
+        runs = read_up_to(runs, at_steps)
     out_dir = out_dir or exp_dir
     os.makedirs(out_dir, exist_ok=True)
     groups, table = summarize(runs, last_k, reference)
@@ -409,8 +453,10 @@ def analyse(exp_dir: str, last_k: int | None = None, reference=None, out_dir: st
     if baseline is not None and baseline not in names:
         raise EvosafeError(f"--baseline {baseline}: no runs of it under {exp_dir}")
     baseline = baseline or ("ppo" if "ppo" in names else None)
-    note, warns = training_code_note(runs)
-    for w in warns:
+    code_note, warns = training_code_note(runs)
+    steps_note, steps_warns = budget_note(runs, at_steps)
+    note = " ".join(n for n in (steps_note, code_note) if n)
+    for w in steps_warns + warns:
         warnings.warn(w, stacklevel=2)
     md = write_table(table, out_dir, last_k, compare_to(groups, baseline) if baseline else (), note)
     paths = [os.path.join(out_dir, "results.md"), os.path.join(out_dir, "results.csv")]
