@@ -587,6 +587,39 @@ def test_carry_runs_keeps_finished_logs_and_resumes_unfinished_runs_in_another_f
     assert (dest / "runs" / "ppo" / "TurtleBot3Nav-v0" / "seed-1" / "progress.csv.gz").exists()
 
 
+@pytest.mark.slow
+def test_continue_study_trains_with_the_study_commit_and_skips_what_it_carried(tmp_path):
+    """experiments/continue_study.sh: the runs train with the code of the commit named (their
+    provenance records it), and after save and a fresh restore nothing is trained again."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    git = lambda *a: subprocess.run(["git", "-C", root, *a], capture_output=True, text=True)  # noqa: E731
+    if git("rev-parse", "HEAD~1").returncode != 0:
+        pytest.skip("needs a git checkout with history")
+    commit = git("rev-parse", "HEAD~1").stdout.strip()
+    script = os.path.join(root, "experiments", "continue_study.sh")
+    exp = write_exp(tmp_path / "e.yaml", {"ppo": {}}, seeds=1, steps=512)
+    results, runs = tmp_path / "results", tmp_path / "runs"
+    results.mkdir()
+    env = {**os.environ, "WORKTREES": str(tmp_path / "wt"), "PYTHON": sys.executable}
+    run = lambda *a: subprocess.run(["bash", script, *a], capture_output=True, text=True, env=env)  # noqa: E731
+    before = {w for w in git("worktree", "list", "--porcelain").stdout.splitlines() if w.startswith("worktree ")}
+    try:
+        r = run("run", exp, str(results), commit, str(runs), "1")
+        assert r.returncode == 0 and "1 done" in r.stdout, r.stdout + r.stderr
+        cfg = yaml.safe_load(open(runs / "ppo" / "TurtleBot3Nav-v0" / "seed-0" / "config.yaml"))
+        assert cfg["provenance"]["git_revision"] == commit  # trained by the commit's code, not this checkout's
+        assert run("save", str(results), str(runs)).returncode == 0
+        assert (results / "runs" / "ppo" / "TurtleBot3Nav-v0" / "seed-0" / "progress.csv.gz").exists()
+        r = run("run", exp, str(results), commit, str(tmp_path / "next-session"), "1")
+        assert r.returncode == 0 and "0 done, 0 resumed, 1 skipped" in r.stdout, r.stdout + r.stderr
+        r = run("run", exp, str(results), "no-such-commit", str(runs))
+        assert r.returncode == 2 and "is not a commit" in r.stderr
+    finally:
+        for w in git("worktree", "list", "--porcelain").stdout.splitlines():
+            if w.startswith("worktree ") and w not in before:
+                git("worktree", "remove", "--force", w[len("worktree "):])
+
+
 @pytest.mark.parametrize("label, runs, table", [
     ("OmniSafe CPO", ["CPO-16384x16-s0", "CPO-16384x16-s1"], "cpo_toward_omnisafe_turtlebot3/round2_round3.md"),
     ("OmniSafe CPO", [f"CPO-16384x16-s{s}" for s in range(4)], "cpo_toward_omnisafe_turtlebot3/ten_seeds.md"),
