@@ -671,3 +671,29 @@ def test_plot_reads_runs_of_different_lengths_at_one_budget(tmp_path):
     r = subprocess.run([sys.executable, "-m", "evosafe.cli", "plot", str(tmp_path), "--at-steps", "0"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--at-steps" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_evolution_report_counts_generations_transfers_and_gains_by_hand(tmp_path, capsys):
+    import importlib.util
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("evo_report", os.path.join(root, "experiments",
+                                                                             "evolution_report.py"))
+    rep = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rep)
+    d = tmp_path / "sm-ppo" / "E-v0" / "seed-0"
+    d.mkdir(parents=True)
+    cols = ["Train/Epoch", "Evo/Generation", "Evo/Chosen", "R_0", "R_1", "R_2", "C_0", "C_1", "C_2",
+            "lambda_floored_share", "cost_buffer_size", "eval_steps"]
+    rows = [[9, 1, -1, 1, 0, 0, 0, 0, 0, 0.5, 100, 3000],   # the agent costs nothing: none can qualify
+            [19, 2, 2, 1, 2, 2, 8, 9, 3, 0.3, 400, 3000],   # individual 2 chosen: gain 8 - 3 = 5
+            [29, 3, 1, 1, 2, 0, 6, 5, 9, 0.1, 900, 3000]]   # individual 1 chosen: gain 6 - 5 = 1
+    with open(d / "evolution.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        w.writerows(rows)
+    assert rep.main([str(tmp_path)]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line == "| sm-ppo/E-v0/seed-0 | 3 (9-29) | 2 (67 %) | 2 | 3.00 | 900 | 0.30 | 9,000 |", line
+    assert rep.main([str(tmp_path / "nowhere")]) == 2
+    assert "is not a folder" in capsys.readouterr().err
