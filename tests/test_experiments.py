@@ -49,6 +49,22 @@ def test_sweep_budget_and_seed_overrides(tmp_path):
         assert r.returncode == 2 and flag in r.stderr and "Traceback" not in r.stderr
 
 
+def test_sweep_of_a_part_of_the_file_keeps_only_the_algorithms_and_envs_named(tmp_path):
+    spec = {"name": "two", "envs": ["TurtleBot3Nav-v0", "SafetyPointGoal1-v0"], "seeds": [0, 5], "steps": 512,
+            "common": {"tensorboard": False}, "algorithms": {"ppo": {}, "ppo-lag": {}, "cpo": {}}}
+    (tmp_path / "e.yaml").write_text(yaml.safe_dump(spec, sort_keys=False))
+    part = load_experiment(str(tmp_path / "e.yaml"), only_algos=["cpo", "ppo"], only_envs=["SafetyPointGoal1-v0"])
+    assert [(r.name, r.env, r.seed) for r in part.runs(str(tmp_path))] == [
+        ("ppo", "SafetyPointGoal1-v0", 0), ("ppo", "SafetyPointGoal1-v0", 5),
+        ("cpo", "SafetyPointGoal1-v0", 0), ("cpo", "SafetyPointGoal1-v0", 5)]  # the file's order
+    assert part.source["algorithms"] == spec["algorithms"]  # the folder still describes the whole study
+    for flag, value, says in (("--algos", "ppo,sac", "sac not in"), ("--envs", "Nope-v0", "Nope-v0 not in"),
+                              ("--algos", "", "nothing named")):
+        r = cli("sweep", str(tmp_path / "e.yaml"), flag, value, "--out", str(tmp_path / "o"))
+        assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert not (tmp_path / "o").exists()  # refused before anything is written
+
+
 @pytest.mark.slow
 def test_local_sweep_then_rerun_skips_everything(tmp_path):
     exp = write_exp(tmp_path / "e.yaml", {"ppo": {}, "ppo-lag": {}})

@@ -198,13 +198,14 @@ def evaluate(run_dir: str, episodes: int = 10, env: str | None = None, env_optio
 
 def sweep(experiment: str, out: str | None = None, *, workers: int | None = None, backend: str = "local",
           address: str | None = None, cpus_per_run: float = 1.0, steps: int | None = None,
-          seeds: int | None = None, echo=print) -> dict:
-    """Every run of an experiment file (``evosafe sweep``); returns the summary
-    ``{"done", "resumed", "skipped", "failed", "out"}``."""
+          seeds: int | None = None, algos=None, envs=None, echo=print) -> dict:
+    """Every run of an experiment file (``evosafe sweep``), or those of the ``algos`` and
+    ``envs`` named; returns the summary ``{"done", "resumed", "skipped", "failed", "out"}``."""
     from .experiments.spec import load_experiment
     from .experiments.sweep import run_sweep
 
-    exp = load_experiment(experiment, steps=steps, seeds=seeds)
+    exp = load_experiment(experiment, steps=steps, seeds=seeds, only_algos=None if algos is None else list(algos),
+                          only_envs=None if envs is None else list(envs))
     out = out or os.path.join("runs", exp.name)
     return {**run_sweep(exp, out, make_backend(backend, workers, address, cpus_per_run), echo), "out": out}
 

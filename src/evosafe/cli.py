@@ -197,6 +197,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_backend_args(sw)
     sw.add_argument("--steps", type=_int(1), default=None, help="override the experiment's budget per run")
     sw.add_argument("--seeds", type=_int(1, 100_000), default=None, help="override the experiment's seeds with 0..N-1")
+    sw.add_argument("--algos", default=None, help="comma-separated algorithm names of the file: train only these "
+                                                  "(default: all)")
+    sw.add_argument("--envs", default=None, help="comma-separated environment ids of the file: train only these "
+                                                 "(default: all)")
     sw.add_argument("--plot", action="store_true", help="run `evosafe plot` on the folder afterwards")
     sw.set_defaults(func=cmd_sweep)
 
@@ -301,11 +305,17 @@ def cmd_train(args) -> int:
     return 0
 
 
+def _names(text):
+    """A comma-separated list option: None when not given (``--algos ''`` is a list of none)."""
+    return None if text is None else [n for n in text.split(",") if n]
+
+
 def cmd_sweep(args) -> int:
     from .api import plot, sweep
 
     summary = sweep(args.experiment, args.out or None, workers=args.workers, backend=args.backend, address=args.address,
-                    cpus_per_run=args.cpus_per_run, steps=args.steps, seeds=args.seeds)
+                    cpus_per_run=args.cpus_per_run, steps=args.steps, seeds=args.seeds,
+                    algos=_names(args.algos), envs=_names(args.envs))
     if args.plot and not summary["failed"]:
         _, paths = plot(summary["out"])
         print(f"figures and table in {summary['out']}: " + ", ".join(os.path.basename(p) for p in paths))

@@ -61,9 +61,12 @@ class Experiment:
         return runs
 
 
-def load_experiment(path: str, steps: int | None = None, seeds: int | None = None) -> Experiment:
+def load_experiment(path: str, steps: int | None = None, seeds: int | None = None, only_algos=None,
+                    only_envs=None) -> Experiment:
     """Read and validate an experiment file; ``steps`` / ``seeds`` (a count) override its budget
-    and seeds, e.g. to run the paper's study at what one machine allows."""
+    and seeds, e.g. to run the paper's study at what one machine allows; ``only_algos`` /
+    ``only_envs`` (names in the file) keep only those runs, e.g. to train one part of a study first (the
+    folder's ``experiment.yaml`` still describes the whole file)."""
     data = load_yaml(path)
     if steps is not None:
         if steps <= 0:
@@ -104,6 +107,16 @@ def load_experiment(path: str, steps: int | None = None, seeds: int | None = Non
         if data.get(key) is not None and not isinstance(data.get(key), dict):
             raise EvosafeError(f"{path}: {key} must be a mapping, got {data.get(key)!r}")
     common = dict(data.get("common") or {})
+    for flag, subset, names in (("--algos", only_algos, list(algorithms)), ("--envs", only_envs, envs)):
+        if subset is not None:
+            missing = [n for n in subset if n not in names]
+            if missing or not subset:
+                raise EvosafeError(f"{flag}: {', '.join(missing) or 'nothing named'} not in {path} "
+                                   f"(it has {', '.join(names)})")
+    if only_algos is not None:
+        algorithms = {k: v for k, v in algorithms.items() if k in only_algos}
+    if only_envs is not None:
+        envs = [e for e in envs if e in only_envs]
     exp = Experiment(name, envs, seeds, steps, common, algorithms, dict(data.get("analysis") or {}), data)
     built = set()
     for run in exp.runs("."):  # validate every combination now, not halfway through a sweep
