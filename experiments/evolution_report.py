@@ -1,6 +1,6 @@
 """What the evolutionary step did in each run: a Markdown table from the runs' ``evolution.csv``.
 
-    python experiments/evolution_report.py RUNS_DIR [--algos sm-ppo]
+    python experiments/evolution_report.py RUNS_DIR [--algos sm-ppo] [--at-steps N]
 
 Per run (every folder under RUNS_DIR holding ``evolution.csv`` or ``evolution.csv.gz``): the
 generations run and the epochs they span; the transfers (generations whose selection chose an
@@ -10,6 +10,8 @@ qualify, whatever the mutations); the mean evaluation-cost gain of the transferr
 (the agent's evaluation cost minus theirs, at selection); the size of the cost buffer B_C at the
 last generation; the mean share of weights whose Equation 4 sensitivity was floored at
 ``lambda_max``; and the evaluation steps spent (not counted in the training's env steps).
+``--at-steps N`` reads each run only up to the last epoch that ends at or before N env steps (its
+``progress.csv`` says when each epoch ends), as ``evosafe plot --at-steps`` does.
 """
 
 from __future__ import annotations
@@ -57,7 +59,17 @@ def summarize(rows: list[dict]) -> dict:
     }
 
 
-def table(root: str, algos=None) -> str:
+def last_epoch_within(run_dir: str, at_steps: int) -> float:
+    """The last epoch of a run whose ``TotalEnvSteps`` is at most ``at_steps`` (-1 if none)."""
+    name = next((n for n in ("progress.csv", "progress.csv.gz") if os.path.exists(os.path.join(run_dir, n))), None)
+    if name is None:
+        raise EvosafeError(f"{run_dir}: no progress.csv, which --at-steps needs")
+    epochs = [float(r["Train/Epoch"]) for r in read_rows(os.path.join(run_dir, name))
+              if float(r["TotalEnvSteps"]) <= at_steps]
+    return max(epochs, default=-1.0)
+
+
+def table(root: str, algos=None, at_steps: int | None = None) -> str:
     logs = find_evolution_logs(root, algos)
     if not logs:
         raise EvosafeError(f"no evolution.csv under {root}")
@@ -66,6 +78,9 @@ def table(root: str, algos=None) -> str:
              "evaluation steps |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for rel, path in logs:
         rows = read_rows(path)
+        if at_steps is not None:
+            last = last_epoch_within(os.path.dirname(path), at_steps)
+            rows = [r for r in rows if float(r["Train/Epoch"]) <= last]
         if not rows:
             lines.append(f"| {rel} | 0 | - | - | - | - | - | - |")
             continue
@@ -81,11 +96,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs_dir")
     ap.add_argument("--algos", default="", help="comma-separated algorithm folders to include (default: all)")
+    ap.add_argument("--at-steps", type=int, default=None, help="read each run only up to this many env steps")
     args = ap.parse_args(argv)
     try:
         if not os.path.isdir(args.runs_dir):
             raise EvosafeError(f"{args.runs_dir} is not a folder")
-        print(table(args.runs_dir, [a for a in args.algos.split(",") if a] or None))
+        if args.at_steps is not None and args.at_steps < 1:
+            raise EvosafeError(f"--at-steps must be >= 1, got {args.at_steps}")
+        print(table(args.runs_dir, [a for a in args.algos.split(",") if a] or None, args.at_steps))
     except (EvosafeError, KeyError, ValueError) as e:
         print(f"evolution_report: {e}", file=sys.stderr)
         return 2

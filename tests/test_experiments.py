@@ -711,5 +711,12 @@ def test_evolution_report_counts_generations_transfers_and_gains_by_hand(tmp_pat
     assert rep.main([str(tmp_path)]) == 0
     line = capsys.readouterr().out.strip().splitlines()[-1]
     assert line == "| sm-ppo/E-v0/seed-0 | 3 (9-29) | 2 (67 %) | 2 | 3.00 | 900 | 0.30 | 9,000 |", line
+    with open(d / "progress.csv", "w", newline="") as fh:  # epochs of 1000 steps: epoch 19 ends at 20,000
+        w = csv.writer(fh)
+        w.writerow(["Train/Epoch", "TotalEnvSteps"])
+        w.writerows([e, 1000 * (e + 1)] for e in range(30))
+    assert rep.main([str(tmp_path), "--at-steps", "25000"]) == 0  # generations at epochs 9 and 19
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line == "| sm-ppo/E-v0/seed-0 | 2 (9-19) | 1 (50 %) | 1 | 5.00 | 400 | 0.40 | 6,000 |", line
     assert rep.main([str(tmp_path / "nowhere")]) == 2
     assert "is not a folder" in capsys.readouterr().err
