@@ -12,14 +12,16 @@ sweeps, or ``<group>/<seed dir>`` for anything else (OmniSafe's ``<algo>-{<env>}
 Outputs, per environment: ``pareto-<env>.png/.svg`` (cost on x, return on y, every seed a point,
 each algorithm's mean with standard-error bars, the non-dominated front of the means drawn),
 ``curves-<env>.png/.svg`` (return and cost against env steps, mean and a standard-error band over
-seeds, the cost limit drawn; each algorithm's curve ends where its shortest seed ends), and ``results.md`` / ``results.csv`` (final return and cost: mean,
-std, 95% percentile-bootstrap interval; share of seeds under the cost limit; differences from a
-baseline, seed for seed where the seeds match; the hypervolume of the algorithm's reward-cost front
-against a reference point fixed in the experiment file, if it gives one; the revisions and
-training code the runs came from; how far the runs were read, and a warning when they end at
-different env steps). ``at_steps`` (``--at-steps``) reads every run only up to that many env steps,
-so runs still in progress, or of different lengths, are compared at one budget. Runs are read in one order (by group, environment and seed),
-so no statistic depends on the order the filesystem lists them in.
+seeds, the cost limit drawn; each algorithm's curve ends where its shortest seed ends), and
+``results.md`` / ``results.csv`` (final return and cost: mean, std, 95% percentile-bootstrap
+interval; share of seeds under the cost limit; differences from a baseline, seed for seed where
+the seeds match; the hypervolume of the algorithm's reward-cost front against a reference point
+fixed in the experiment file, if it gives one; the revisions and training code the runs came
+from; how far the runs were read, and a warning when the runs of one environment end at different
+env steps). ``at_steps`` (``--at-steps``) reads every run only up to that many env steps, so runs
+still in progress, or of different lengths, are compared at one budget. Runs are read in one
+order (by group, environment and seed), so no statistic depends on the order the filesystem
+lists them in.
 """
 
 from __future__ import annotations
@@ -169,9 +171,11 @@ def budget_note(runs, at_steps: int | None = None) -> tuple[str, list[str]]:
         s = _col(r["rows"], "TotalEnvSteps") if r["rows"] and "TotalEnvSteps" in r["rows"][0] else np.array([])
         if np.isfinite(s).any():
             ends[(r["env"], r["algo"])].append(int(np.nanmax(s)))
-    every = sorted({e for es in ends.values() for e in es})
+    per_env = defaultdict(set)  # runs are compared within an environment only
+    for (env, _algo), es in ends.items():
+        per_env[env].update(es)
     parts = [f"Every run read up to {at_steps:,} env steps." if at_steps is not None else ""]
-    if len(every) > 1:
+    if any(len(es) > 1 for es in per_env.values()):
         spans = [f"{algo or 'runs'}{' on ' + env if len({e for e, _ in ends}) > 1 else ''} "
                  + (f"{min(es):,}" if min(es) == max(es) else f"{min(es):,}-{max(es):,}")
                  for (env, algo), es in sorted(ends.items())]
