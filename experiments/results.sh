@@ -16,7 +16,10 @@
 # mode redraws the first kind (experiments/check_results.py --write) and checks every table.
 # Runs trained under the first defaults (2026-12-13) live in their own folder,
 # $RUNS/turtlebot3-first-defaults (paper_turtlebot3_first_defaults.yaml), which every analysis
-# made with them reads.
+# made with them reads. Not trained here: the two DoggoGoal1 long-check runs (1e8-step runs stopped
+# where one session left them, experiments/doggo_goal1_long_check.yaml; their logs are committed
+# and TABLES_ONLY redraws their tables) and the Safety-Gymnasium study at OmniSafe's settings
+# (continued across sessions with experiments/continue_study.sh, see its protocol).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EVO=${EVO:-.venv/bin/evosafe}
