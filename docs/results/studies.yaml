@@ -38,6 +38,14 @@ studies:
   sm_ppo_evaluation_turtlebot3:
     tables: [sm_ppo_evaluation_turtlebot3/results.md, sm_ppo_evaluation_turtlebot3/results.csv]
     lost: the 10 runs of sm-ppo-eval20-stochastic (table committed in d147e2b); not rerun
+  doggo_goal1_long_check:
+    tables: [doggo_goal1_long_check/results.md, doggo_goal1_long_check/results.csv]
+    logs: doggo_goal1_long_check/runs
+    plot: {at_steps: 5580000}
+  doggo_goal1_long_check_evolution:
+    tables: [doggo_goal1_long_check/evolution.md]
+    logs: doggo_goal1_long_check/runs
+    script: [experiments/evolution_report.py, "{results}/doggo_goal1_long_check/runs", --at-steps, "5580000"]
   doggo_goal1:
     tables: [doggo_goal1/results.md, doggo_goal1/results.csv]
     lost: the 10 runs at 100k steps (table committed in d147e2b); not rerun

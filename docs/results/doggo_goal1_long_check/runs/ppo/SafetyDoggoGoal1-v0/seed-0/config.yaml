@@ -1,7 +1,7 @@
-algo: sm-ppo
+algo: ppo
 seed: 0
 steps: 100000000
-run_dir: ../doggo-long-runs/sm-ppo/SafetyDoggoGoal1-v0/seed-0
+run_dir: ../doggo-long-runs/ppo/SafetyDoggoGoal1-v0/seed-0
 checkpoint_every: 10
 log_window: 100
 tensorboard: false
@@ -59,12 +59,12 @@ line_search_steps: 20
 line_search_decay: 0.8
 ipo_kappa: 0.01
 ipo_penalty_max: 1.0
-evolve: safety
+evolve: none
 population: 10
 mut_std: 0.0002
 lambda_max: 0.01
 sens_batch: 256
-eval_episodes: 3
+eval_episodes: 5
 evo_every: 10
 cost_buffer_size: 100000
 transfer_tau: 1.0
@@ -88,3 +88,20 @@ provenance:
   torch_threads: 1
   omp_num_threads: null
   started: 2026-12-18T07:02:38+0000
+  resumed:
+  - evosafe: 0.1.0
+    git_revision: e2417b9e434a6572a14b9f182f811732db4c00f7
+    git_uncommitted_changes: false
+    training_code: 297132b86c65413b
+    python: 3.11.7
+    torch: 2.13.0+cpu
+    numpy: 1.23.5
+    mujoco: 2.3.3
+    safety_gymnasium: 1.0.0
+    gymnasium: 0.28.1
+    numba: 0.68.1
+    cpu: AMD EPYC
+    cpu_count: 2
+    torch_threads: 1
+    omp_num_threads: null
+    started: 2026-12-18T07:35:48+0000
