@@ -5,6 +5,9 @@
 # unfinished run's checkpoint in docs/results/doggo_goal1_long_check/in_progress/). At about 600
 # env-steps/s per core a run needs about 46-50 hours to reach 1e8 steps; the published curves are
 # whatever the runs have reached, with the step count stated beside them.
+# Added 2026-12-18: stopped at 6.28M (PPO) and 5.58M (SM-PPO) steps, since SM-PPO's checkpoint
+# (its cost buffer, 42 MB) is too large to carry to another session; the runs' logs and what they
+# show are in docs/results (section "A longer check").
 name: doggo_goal1_long_check
 env: SafetyDoggoGoal1-v0
 seeds: [0]
