@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Continue a study whose runs outlast a session (files outside the repository do not survive one).
 #
-#   experiments/continue_study.sh run  EXPERIMENT.yaml RESULTS_DIR COMMIT RUNS_DIR [WORKERS]
+#   experiments/continue_study.sh run  EXPERIMENT.yaml RESULTS_DIR COMMIT RUNS_DIR [WORKERS [SWEEP OPTIONS]]
 #   experiments/continue_study.sh save RESULTS_DIR RUNS_DIR
 #
 # run:  copies the runs carried in RESULTS_DIR (docs/results/<study>) back into RUNS_DIR
@@ -10,7 +10,8 @@
 #       the sweep's driver is this checkout's (it reads the finished marks that --restore writes and
 #       holds the folder lock), every `evosafe train` it starts runs COMMIT's code, so all of a
 #       study's runs come from one training code however far the project has moved since.
-#       Finished runs are skipped, interrupted ones resumed. New worktrees go beside this checkout
+#       Finished runs are skipped, interrupted ones resumed; options after WORKERS go to the sweep
+#       (`--algos sm-ppo` trains only those runs). New worktrees go beside this checkout
 #       (or under $WORKTREES). Run it in the background:
 #         nohup experiments/continue_study.sh run ... > ../study.log 2>&1 &
 # save: stop the sweep first (SIGTERM to its `evosafe train` children: they checkpoint), then this
@@ -19,12 +20,13 @@
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 PY=${PYTHON:-$ROOT/.venv/bin/python}
-usage() { echo "usage: $0 run EXPERIMENT.yaml RESULTS_DIR COMMIT RUNS_DIR [WORKERS] | save RESULTS_DIR RUNS_DIR" >&2; exit 2; }
+usage() { echo "usage: $0 run EXPERIMENT.yaml RESULTS_DIR COMMIT RUNS_DIR [WORKERS [SWEEP OPTIONS]] | save RESULTS_DIR RUNS_DIR" >&2; exit 2; }
 [ $# -ge 1 ] || usage
 case "$1" in
   run)
     [ $# -ge 5 ] || usage
     exp=$2 results=$(realpath "$3") commit=$4 runs=$(realpath -m "$5") workers=${6:-2}
+    shift $(( $# < 6 ? $# : 6 ))
     sha=$(git -C "$ROOT" rev-parse --verify --quiet "$commit^{commit}") || { echo "$0: $commit is not a commit" >&2; exit 2; }
     git -C "$ROOT" worktree prune
     # a worktree already at the commit (detached, with its files), else a new one beside this checkout
@@ -39,7 +41,7 @@ case "$1" in
     echo "training code: ${sha:0:12} ($wt); sweep driver: $(git -C "$ROOT" rev-parse --short=12 HEAD)"
     cd "$wt"
     PYTHONPATH="$wt/src" exec "$PY" -c "import sys; sys.path.insert(0, sys.argv.pop(1)); from evosafe.cli import main; sys.exit(main())" \
-      "$ROOT/src" sweep "$exp" --out "$runs" --workers "$workers"
+      "$ROOT/src" sweep "$exp" --out "$runs" --workers "$workers" "$@"
     ;;
   save)
     [ $# -eq 3 ] || usage

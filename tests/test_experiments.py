@@ -613,20 +613,20 @@ def test_continue_study_trains_with_the_study_commit_and_skips_what_it_carried(t
         pytest.skip("needs a git checkout with history")
     commit = git("rev-parse", "HEAD~1").stdout.strip()
     script = os.path.join(root, "experiments", "continue_study.sh")
-    exp = write_exp(tmp_path / "e.yaml", {"ppo": {}}, seeds=1, steps=512)
+    exp = write_exp(tmp_path / "e.yaml", {"ppo": {}, "ppo-lag": {}}, seeds=1, steps=512)
     results, runs = tmp_path / "results", tmp_path / "runs"
     results.mkdir()
     env = {**os.environ, "WORKTREES": str(tmp_path / "wt"), "PYTHON": sys.executable}
     run = lambda *a: subprocess.run(["bash", script, *a], capture_output=True, text=True, env=env)  # noqa: E731
     before = {w for w in git("worktree", "list", "--porcelain").stdout.splitlines() if w.startswith("worktree ")}
     try:
-        r = run("run", exp, str(results), commit, str(runs), "1")
-        assert r.returncode == 0 and "1 done" in r.stdout, r.stdout + r.stderr
+        r = run("run", exp, str(results), commit, str(runs), "1", "--algos", "ppo")  # options go to the sweep
+        assert r.returncode == 0 and "1 done" in r.stdout and not (runs / "ppo-lag").exists(), r.stdout + r.stderr
         cfg = yaml.safe_load(open(runs / "ppo" / "TurtleBot3Nav-v0" / "seed-0" / "config.yaml"))
         assert cfg["provenance"]["git_revision"] == commit  # trained by the commit's code, not this checkout's
         assert run("save", str(results), str(runs)).returncode == 0
         assert (results / "runs" / "ppo" / "TurtleBot3Nav-v0" / "seed-0" / "progress.csv.gz").exists()
-        r = run("run", exp, str(results), commit, str(tmp_path / "next-session"), "1")
+        r = run("run", exp, str(results), commit, str(tmp_path / "next-session"), "1", "--algos", "ppo")
         assert r.returncode == 0 and "0 done, 0 resumed, 1 skipped" in r.stdout, r.stdout + r.stderr
         r = run("run", exp, str(results), "no-such-commit", str(runs))
         assert r.returncode == 2 and "is not a commit" in r.stderr
