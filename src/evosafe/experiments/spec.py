@@ -65,8 +65,8 @@ def load_experiment(path: str, steps: int | None = None, seeds: int | None = Non
                     only_envs=None) -> Experiment:
     """Read and validate an experiment file; ``steps`` / ``seeds`` (a count) override its budget
     and seeds, e.g. to run the paper's study at what one machine allows; ``only_algos`` /
-    ``only_envs`` (names in the file) keep only those runs, e.g. to train one part of a study first (the
-    folder's ``experiment.yaml`` still describes the whole file)."""
+    ``only_envs`` (names in the file) keep only those runs, e.g. to train one part of a study
+    first (the folder's ``experiment.yaml`` still describes the whole file)."""
     data = load_yaml(path)
     if steps is not None:
         if steps <= 0:
