@@ -26,6 +26,14 @@ studies:
     logs: omnisafe_peer_turtlebot3
     checked_by: tests/test_experiments.py (the peer rows of docs/results recomputed from these progress.csv)
   safety_gymnasium:
+    tables: [safety_gymnasium/report.md]
+    logs: safety_gymnasium/runs
+    script: [experiments/safety_gymnasium_report.py, "{results}/safety_gymnasium/runs"]
+  safety_gymnasium_curves:
+    tables: [safety_gymnasium/results.md, safety_gymnasium/results.csv]
+    logs: safety_gymnasium/runs
+    plot: {baseline: ppo}
+  safety_gymnasium_published:
     tables: [safety_gymnasium/omnisafe_published.csv]
     source: OmniSafe's benchmarks/on-policy/README.md at commit 005e482 (Table 2), copied by hand and checked
   turtlebot3:
