@@ -14,8 +14,10 @@
 #       (`--algos sm-ppo` trains only those runs). New worktrees go beside this checkout
 #       (or under $WORKTREES). Run it in the background:
 #         nohup experiments/continue_study.sh run ... > ../study.log 2>&1 &
-# save: stop the sweep first (SIGTERM to its `evosafe train` children: they checkpoint), then this
-#       carries every finished run's logs and every unfinished run's resumable state into
+# save: stop the sweep first: SIGTERM to the sweep itself (pkill -TERM -f "sweep .*EXPERIMENT");
+#       its `evosafe train` children get SIGTERM when it ends and each resumes later from its last
+#       checkpoint (at most checkpoint_every epochs back). Stopping only the children lets the
+#       sweep start the next runs. Then this carries every finished run's logs and every unfinished run's resumable state into
 #       RESULTS_DIR, ready to commit.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
