@@ -17,8 +17,8 @@
 # save: stop the sweep first: SIGTERM to the sweep itself (pkill -TERM -f "sweep .*EXPERIMENT");
 #       its `evosafe train` children get SIGTERM when it ends and each resumes later from its last
 #       checkpoint (at most checkpoint_every epochs back). Stopping only the children lets the
-#       sweep start the next runs. Then this carries every finished run's logs and every unfinished run's resumable state into
-#       RESULTS_DIR, ready to commit.
+#       sweep start the next runs. Then this carries every finished run's logs and every
+#       unfinished run's resumable state into RESULTS_DIR, ready to commit.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 PY=${PYTHON:-$ROOT/.venv/bin/python}
