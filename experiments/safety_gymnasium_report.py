@@ -80,6 +80,13 @@ def row(runs: dict, env: str, algo: str) -> dict:
     return out
 
 
+def cell(n: int, mean: float, std: float) -> str:
+    """One of our table cells: mean +- sample std, or the lone seed's value (no std from one seed)."""
+    if n == 0:
+        return "-"
+    return f"{mean:.2f} +- {std:.2f}" if n > 1 else f"{mean:.2f} (1 seed)"
+
+
 def within(ours: float, mean: float, std: float, safer_is_lower: bool) -> str:
     """Criterion 1 for one quantity: inside OmniSafe's mean +- std, or outside on which side."""
     if abs(ours - mean) <= std:
@@ -116,8 +123,7 @@ def report(root: str, pub: dict) -> str:
         rows = {a: row(runs, env, a) for a in ALGOS}
         for algo in ALGOS:
             r, p = rows[algo], pub.get((env, algo))
-            ours_r = f"{r['ret']:.2f} +- {r['ret_std']:.2f}" if r["n"] else "-"
-            ours_c = f"{r['cost']:.2f} +- {r['cost_std']:.2f}" if r["n"] else "-"
+            ours_r, ours_c = cell(r["n"], r["ret"], r["ret_std"]), cell(r["n"], r["cost"], r["cost_std"])
             if p is None:
                 cells = ["(none published)", ours_c, "(none published)", "", "", ""]
             else:

@@ -552,6 +552,7 @@ def test_the_safety_gymnasium_report_judges_the_protocols_criteria_by_hand(tmp_p
     runs("cpo", pg, {0: (20.0, 5.0), 5: (21.0, 6.0), 10: (22.0, 7.0)})         # cost 6: below 28.84 - 7.76
     runs("sm-ppo", pg, {0: (24.0, 20.0), 5: (25.0, 25.0), 10: (24.5, 30.0)})   # 24.5 / 25: the claim holds
     runs("ppo", "SafetyHalfCheetahVelocity-v1", {0: (6000.0, 900.0)}, epochs=100)  # 2M of 10M steps
+    runs("ppo-lag", "SafetyHalfCheetahVelocity-v1", {0: (2950.0, 4.0)})  # one seed finished: no std
     md = mod.report(str(tmp_path), mod.published())
     table = md.split("## SafetyPointGoal1-v0")[1].split("## SafetyHalfCheetah")[0]
     line = lambda algo: next(x for x in table.splitlines() if x.startswith(f"| {algo} |"))  # noqa: E731
@@ -565,7 +566,9 @@ def test_the_safety_gymnasium_report_judges_the_protocols_criteria_by_hand(tmp_p
     cheetah = md.split("## SafetyHalfCheetahVelocity-v1")[1]
     assert "| ppo | 0 / 3 | - |" in cheetah and "pending" in cheetah
     assert "ppo seed 0: 2,000,000 of 10,000,000 steps" in cheetah
-    assert "13 runs (12 finished)" in md
+    assert "| ppo-lag | 1 / 3 | 2950.00 (1 seed) | 2946.15 +- 306.35 | 4.00 (1 seed) |" in cheetah
+    assert "nan" not in md
+    assert "14 runs (13 finished)" in md
 
 
 @pytest.mark.slow
