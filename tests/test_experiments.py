@@ -455,6 +455,19 @@ def test_few_seeds_are_not_called_resolved_and_hypervolume_needs_a_fixed_referen
     assert "fixed in the experiment file" in md
 
 
+def test_a_one_seed_row_claims_no_spread_and_no_interval(tmp_path):
+    _fake_runs(tmp_path, ("ppo",), range(3), lambda a, s: 40.0 + s, lambda a, s: 20.0 + s)
+    _fake_runs(tmp_path, ("sm",), [0], lambda a, s: 12.5, lambda a, s: 19.25)
+    md, _ = analyse(str(tmp_path))
+    table = md.split("Difference from")[0]
+    rows = {x.split("|")[2].strip(): x for x in table.splitlines() if x.startswith("| E-v0 |")}
+    assert "| 19.25 (1 seed) | 12.5 (1 seed) |" in rows["sm"], rows["sm"]
+    assert "| 21.00 +- 1.00 [" in rows["ppo"] and "| 41.0 +- 1.0 [" in rows["ppo"], rows["ppo"]
+    diff = next(x for x in md.split("Difference from")[1].splitlines() if "| sm |" in x)
+    # unpaired (seed 0 against seeds 0-2): 19.25 - 21, 12.5 - 41; an interval would show only ppo's spread
+    assert diff == "| E-v0 | sm | -1.75 (1 seed) | -28.5 (1 seed) |", diff
+
+
 def test_plot_names_the_revision_and_warns_when_training_code_differs(tmp_path):
     prov = lambda a, s: {"git_revision": "abc123def4567", "training_code": "1111" if s < 2 else "2222"}  # noqa: E731
     _fake_runs(tmp_path, ("ppo",), range(4), lambda a, s: 10.0, lambda a, s: 1.0, provenance=prov)

@@ -286,10 +286,14 @@ def write_table(table, out_dir, last_k, comparisons=(), note: str = ""):
           + (" hypervolume (ref) |" if hv else ""), "|---|---|---:|---|---|---:|" + ("---|" if hv else "")]
     for t in table:
         under = "n/a" if math.isnan(t["under_limit"]) else f"{100 * t['under_limit']:.0f}% (d={t['cost_limit']:g})"
+        if t["seeds"] > 1:
+            ret = (f"{t['return_mean']:.2f} +- {t['return_std']:.2f} "
+                   f"[{t['return_ci'][0]:.2f}, {t['return_ci'][1]:.2f}]")
+            cost = f"{t['cost_mean']:.1f} +- {t['cost_std']:.1f} [{t['cost_ci'][0]:.1f}, {t['cost_ci'][1]:.1f}]"
+        else:  # one seed has no spread and no interval: printing "+- 0.00 [x, x]" would claim both
+            ret, cost = f"{t['return_mean']:.2f} (1 seed)", f"{t['cost_mean']:.1f} (1 seed)"
         md.append(
-            f"| {t['env']} | {t['algorithm']} | {t['seeds']} | {t['return_mean']:.2f} +- {t['return_std']:.2f} "
-            f"[{t['return_ci'][0]:.2f}, {t['return_ci'][1]:.2f}] | {t['cost_mean']:.1f} +- {t['cost_std']:.1f} "
-            f"[{t['cost_ci'][0]:.1f}, {t['cost_ci'][1]:.1f}] | {under} |"
+            f"| {t['env']} | {t['algorithm']} | {t['seeds']} | {ret} | {cost} | {under} |"
             + (f" {t['hypervolume']:.2f} ({t['reference'][0]:.1f}, {t['reference'][1]:.2f}) |" if hv else ""))
     if comparisons:
         b = comparisons[0]["baseline"]
@@ -310,8 +314,11 @@ def write_table(table, out_dir, last_k, comparisons=(), note: str = ""):
         for (env, algo), d in by.items():
             r, c = d["return"], d["cost"]
             mark = "*" if mixed and r["paired"] else ""
-            md.append(f"| {env} | {algo}{mark} | {r['diff']:+.2f} [{r['ci'][0]:+.2f}, {r['ci'][1]:+.2f}] | "
-                      f"{c['diff']:+.1f} [{c['ci'][0]:+.1f}, {c['ci'][1]:+.1f}] |")
+            if r["seeds"] > 1:
+                md.append(f"| {env} | {algo}{mark} | {r['diff']:+.2f} [{r['ci'][0]:+.2f}, {r['ci'][1]:+.2f}] | "
+                          f"{c['diff']:+.1f} [{c['ci'][0]:+.1f}, {c['ci'][1]:+.1f}] |")
+            else:
+                md.append(f"| {env} | {algo}{mark} | {r['diff']:+.2f} (1 seed) | {c['diff']:+.1f} (1 seed) |")
     ckpt.atomic_write_text(os.path.join(out_dir, "results.md"), "\n".join(md) + "\n")
     cols = ["env", "algorithm", "seeds", "return_mean", "return_std", "return_ci_low", "return_ci_high", "cost_mean",
             "cost_std", "cost_ci_low", "cost_ci_high", "under_limit", "cost_limit", "hypervolume", "ref_cost", "ref_return"]
