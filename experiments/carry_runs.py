@@ -8,8 +8,10 @@ Saving: every finished run's logs go to ``DEST/runs/ALGO/ENV/seed-N/`` (``config
 ``progress.csv`` / ``evolution.csv`` gzip-compressed: `evosafe plot` and the study's report read
 them as they are); every unfinished run's resumable state goes to ``DEST/in_progress/...``
 (``config.yaml``, ``progress.csv``, ``evolution.csv``, ``checkpoints/latest.pt``; no TensorBoard
-events), and a run that has finished since leaves ``in_progress``. Restoring copies
-``in_progress`` back into the sweep folder (never over a run that is further along) and the
+events; the checkpoint gzip-compressed as ``latest.pt.gz``: an SM-PPO one holds the cost buffer,
+which compresses to about half), and a run that has finished since leaves ``in_progress``.
+Restoring copies ``in_progress`` back into the sweep folder (never over a run that is further
+along; a carried checkpoint is decompressed, one carried uncompressed is taken as it is) and the
 finished runs' logs with a mark that the sweep reads as finished, after which the same ``evosafe
 sweep`` command resumes the unfinished runs and recomputes nothing else. Prints what it did.
 """
@@ -21,12 +23,14 @@ import gzip
 import os
 import shutil
 import sys
+import tempfile
 
 from evosafe import checkpoint as ckpt
 from evosafe.errors import EvosafeError
 from evosafe.experiments.sweep import CARRIED_FINISHED
 
-CARRY = ("config.yaml", "progress.csv", "evolution.csv", os.path.join("checkpoints", "latest.pt"))
+CARRY = ("config.yaml", "progress.csv", "evolution.csv")  # and the checkpoint, compressed
+CKPT = os.path.join("checkpoints", "latest.pt")
 
 
 def run_dirs(root: str):
@@ -42,9 +46,41 @@ def finished(run_dir: str) -> bool:
     return os.path.exists(path) and bool(ckpt.load(path).get("finished", False))
 
 
-def epochs(run_dir: str) -> int:
-    path = ckpt.checkpoint_path(run_dir)
+def epochs(run_dir: str, path: str | None = None) -> int:
+    path = path or ckpt.checkpoint_path(run_dir)
     return int(ckpt.load(path).get("epoch", 0)) if os.path.exists(path) else -1
+
+
+def _gzip_file(src: str, dst: str) -> None:
+    """``dst`` = ``src`` gzip-compressed, written atomically; mtime 0, so the same bytes compress
+    to the same file (git sees no change in a run that has not moved)."""
+    with open(src, "rb") as fh:
+        data = fh.read()
+    with gzip.GzipFile(dst + ".tmp", "wb", mtime=0) as fh:
+        fh.write(data)
+    os.replace(dst + ".tmp", dst)
+
+
+def _gunzip_file(src: str, dst: str) -> None:
+    try:
+        with gzip.open(src, "rb") as fh:
+            data = fh.read()
+    except (OSError, EOFError) as e:
+        raise EvosafeError(f"cannot decompress {src}: {e}") from None
+    with open(dst + ".tmp", "wb") as fh:
+        fh.write(data)
+    os.replace(dst + ".tmp", dst)
+
+
+def carried_epochs(run_dir: str) -> int:
+    """The epoch of a carried run's checkpoint (``latest.pt.gz``, or ``latest.pt`` as older carries
+    left it); -1 if it has none."""
+    path = os.path.join(run_dir, CKPT)
+    if os.path.exists(path + ".gz"):
+        with tempfile.TemporaryDirectory() as tmp:
+            _gunzip_file(path + ".gz", os.path.join(tmp, "latest.pt"))
+            return epochs(tmp, os.path.join(tmp, "latest.pt"))
+    return epochs(run_dir)
 
 
 def _size(root: str) -> int:
@@ -62,11 +98,7 @@ def save(sweep: str, dest: str, algos: list[str] | None = None) -> list[str]:
             shutil.copy2(os.path.join(src, "config.yaml"), os.path.join(out, "config.yaml"))
             for name in ("progress.csv", "evolution.csv"):
                 if os.path.exists(os.path.join(src, name)):
-                    with open(os.path.join(src, name), "rb") as fh:
-                        data = fh.read()
-                    with gzip.GzipFile(os.path.join(out, name + ".gz") + ".tmp", "wb", mtime=0) as fh:
-                        fh.write(data)  # mtime 0: the same log compresses to the same bytes
-                    os.replace(os.path.join(out, name + ".gz") + ".tmp", os.path.join(out, name + ".gz"))
+                    _gzip_file(os.path.join(src, name), os.path.join(out, name + ".gz"))
             shutil.rmtree(os.path.join(dest, "in_progress", rel), ignore_errors=True)
             done.append(rel)
         elif os.path.exists(ckpt.checkpoint_path(src)):
@@ -75,6 +107,10 @@ def save(sweep: str, dest: str, algos: list[str] | None = None) -> list[str]:
                 if os.path.exists(os.path.join(src, name)):
                     os.makedirs(os.path.dirname(os.path.join(out, name)), exist_ok=True)
                     shutil.copy2(os.path.join(src, name), os.path.join(out, name))
+            os.makedirs(os.path.join(out, "checkpoints"), exist_ok=True)
+            _gzip_file(ckpt.checkpoint_path(src), os.path.join(out, CKPT + ".gz"))
+            if os.path.exists(os.path.join(out, CKPT)):
+                os.remove(os.path.join(out, CKPT))  # an older carry's uncompressed copy
             carried.append(f"{rel} (epoch {epochs(src)})")
     return [f"finished, logs in {dest}/runs: {len(done)} ({_size(os.path.join(dest, 'runs')) / 1e6:.2f} MB in all)",
             *[f"  {r}" for r in done],
@@ -101,12 +137,16 @@ def restore(sweep: str, dest: str) -> list[str]:
         return [f"restored into {sweep}:", *lines, "  nothing in progress"]
     for rel, src in run_dirs(src_root):
         out = os.path.join(sweep, rel)
-        if epochs(out) >= epochs(src):
+        carried = carried_epochs(src)
+        if epochs(out) >= carried:
             lines.append(f"  kept {rel}: the sweep folder's run is as far along (epoch {epochs(out)})")
             continue
         shutil.rmtree(out, ignore_errors=True)
         shutil.copytree(src, out)
-        lines.append(f"  restored {rel} (epoch {epochs(src)})")
+        if os.path.exists(os.path.join(out, CKPT + ".gz")):
+            _gunzip_file(os.path.join(out, CKPT + ".gz"), os.path.join(out, CKPT))
+            os.remove(os.path.join(out, CKPT + ".gz"))
+        lines.append(f"  restored {rel} (epoch {carried})")
     return [f"restored into {sweep}:", *lines]
 
 

@@ -1,7 +1,9 @@
 """Sweeps (local processes and Ray), restarts after a kill, and the analysis of a study."""
 
 import csv
+import gzip
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -607,11 +609,24 @@ def test_carry_runs_keeps_finished_logs_and_resumes_unfinished_runs_in_another_f
     assert sorted(os.listdir(logs)) == ["config.yaml", "progress.csv.gz"]
     assert read_rows(str(logs / "progress.csv.gz")) == read_rows(str(out / "ppo" / "TurtleBot3Nav-v0" / "seed-0" /
                                                                      "progress.csv"))
-    assert (dest / "in_progress" / "ppo" / "TurtleBot3Nav-v0" / "seed-1" / "checkpoints" / "latest.pt").exists()
+    carried = dest / "in_progress" / "ppo" / "TurtleBot3Nav-v0" / "seed-1" / "checkpoints"
+    assert os.listdir(carried) == ["latest.pt.gz"]  # compressed: an SM-PPO one holds the cost buffer
+    with gzip.open(carried / "latest.pt.gz", "rb") as fh:
+        assert fh.read() == (unfinished / "checkpoints" / "latest.pt").read_bytes()
+    # a run carried uncompressed (as before the checkpoints were compressed) restores as it is
+    old = tmp_path / "old-carry"
+    shutil.copytree(dest / "in_progress", old / "in_progress")
+    os.remove(old / "in_progress" / "ppo" / "TurtleBot3Nav-v0" / "seed-1" / "checkpoints" / "latest.pt.gz")
+    shutil.copy2(unfinished / "checkpoints" / "latest.pt", old / "in_progress" / "ppo" / "TurtleBot3Nav-v0" /
+                 "seed-1" / "checkpoints" / "latest.pt")
+    assert carry.main([str(tmp_path / "old-session"), str(old), "--restore"]) == 0
+    assert (tmp_path / "old-session" / "ppo" / "TurtleBot3Nav-v0" / "seed-1" / "checkpoints" /
+            "latest.pt").read_bytes() == (unfinished / "checkpoints" / "latest.pt").read_bytes()
     md, _ = analyse(str(dest / "runs"), out_dir=str(tmp_path / "plot"))
     assert "| TurtleBot3Nav-v0 | ppo | 1 |" in md  # the compressed logs plot as they are
     fresh = tmp_path / "next-session"
     assert carry.main([str(fresh), str(dest), "--restore"]) == 0
+    assert os.listdir(fresh / "ppo" / "TurtleBot3Nav-v0" / "seed-1" / "checkpoints") == ["latest.pt"]
     r = cli("sweep", exp, "--out", str(fresh))
     assert r.returncode == 0 and "0 done, 1 resumed, 1 skipped" in r.stdout, r.stdout  # seed 0: from its logs
     assert carry.main([str(fresh), str(dest)]) == 0  # now finished: it leaves in_progress
