@@ -85,10 +85,10 @@ def test_fast_observations_equal_stock_ones():
 
 @pytest.mark.parametrize("env_id", ["SafetyPointGoal1-v0", "SafetyDoggoGoal1-v0"])
 def test_batched_pseudo_lidar_matches_the_loop(env_id):
+    env = make_env(env_id)  # first: evosafe makes safety_gymnasium importable on Python 3.11
+    env.reset(seed=2)
     from safety_gymnasium.bases.base_task import BaseTask
 
-    env = make_env(env_id)
-    env.reset(seed=2)
     task = env._envs[0].unwrapped.task
     rng = np.random.default_rng(0)
     conf = task.lidar_conf
@@ -101,10 +101,10 @@ def test_batched_pseudo_lidar_matches_the_loop(env_id):
 
 
 def test_lidar_of_all_kinds_at_once_matches_the_loop():
-    from safety_gymnasium.bases.base_task import BaseTask
-
     env = make_env("SafetyCarGoal2-v0")
     env.reset(seed=5)
+    from safety_gymnasium.bases.base_task import BaseTask
+
     task = env._envs[0].unwrapped.task
     rng = np.random.default_rng(1)
     conf = task.lidar_conf

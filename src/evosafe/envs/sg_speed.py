@@ -9,9 +9,12 @@ already known, and each leaves rewards, costs and observations bit-identical to 
   look-up each, about 40 a step. The agent's and the obstacles' ``pos``, ``mat``, ``dist_xy`` and
   ``get_sensor`` here read the same memory through body and sensor ids looked up once per
   compiled world (:func:`install`).
-* **The pseudo-lidar** of every kind of object in one compiled pass (:func:`lidar_pseudo_groups`,
-  the library's per-object arithmetic: C ``hypot`` and ``atan2``, no fast-math), the observation
+* **The pseudo-lidar** of every kind of object in one pass (:func:`lidar_pseudo_groups`: distances
+  and angles with NumPy's own complex ``abs`` and ``angle`` over all objects, as the library takes
+  them one object at a time, then the bins and maxima compiled, no fast-math), the observation
   flattened directly, and its ``Dict`` check reduced to keys and shapes (:class:`ShapeCheckedDict`).
+  The distances must be NumPy's: on CPUs with AVX-512 its complex ``abs`` has a vector kernel of its
+  own that differs from C's ``hypot`` in the last bit for about one point in three.
 
 Tried and left out, because it was not bit-identical: each step runs ``mj_forward`` three times
 on the same state (after the physics, in ``calculate_cost`` and in ``obs``). Skipping the second
@@ -64,24 +67,21 @@ def lidar_pseudo_batched(task, positions) -> np.ndarray:
 
 
 @numba.njit(cache=True, fastmath=False)
-def _lidar_bins(ego, group, out, num_bins, max_dist, alias):
-    """The loop of ``BaseTask._obs_lidar_pseudo`` for objects of several kinds, compiled: per
-    object ``hypot`` and ``atan2`` (the C library's, which NumPy's ``abs`` and ``angle`` of a
-    complex number call), the bin, the closeness and the aliased neighbours, each maximum taken
-    into the object's kind's row. No fast-math: every operation rounds as NumPy's does."""
-    two_pi = np.pi * 2
-    bin_size = two_pi / num_bins
-    for k in range(ego.shape[0]):
-        x, y = ego[k, 0], ego[k, 1]
-        dist = math.hypot(x, y)
-        angle = math.atan2(y, x) % two_pi
-        b = int(angle / bin_size)
-        sensor = max(0.0, max_dist - dist) / max_dist
+def _lidar_bins(dist, angle, group, out, num_bins, max_dist, alias):
+    """The rest of ``BaseTask._obs_lidar_pseudo``'s loop for objects of several kinds, compiled:
+    from each object's distance and angle in [0, 2 pi) (NumPy's, computed by the caller), the bin,
+    the closeness and the aliased neighbours, each maximum taken into the object's kind's row.
+    No fast-math: every operation rounds as NumPy's does."""
+    bin_size = (np.pi * 2) / num_bins
+    for k in range(dist.shape[0]):
+        angle_k = angle[k]
+        b = int(angle_k / bin_size)
+        sensor = max(0.0, max_dist - dist[k]) / max_dist
         row = out[group[k]]
         if sensor > row[b]:
             row[b] = sensor
         if alias:
-            a = (angle - bin_size * b) / bin_size
+            a = (angle_k - bin_size * b) / bin_size
             up, down = (b + 1) % num_bins, (b - 1) % num_bins
             if a * sensor > row[up]:
                 row[up] = a * sensor
@@ -106,8 +106,10 @@ def lidar_pseudo_groups(task, groups) -> list:
             at += n
     if at:
         ego = np.matmul((pos3 - task.agent.pos)[:, None, :], task.agent.mat)[:, 0, :2]  # as in lidar_pseudo_batched
+        z = ego[:, 0] + 1j * ego[:, 1]
         group = np.repeat(np.arange(len(groups)), sizes)
-        _lidar_bins(ego, group, out, conf.num_bins, float(conf.max_dist), bool(conf.alias))
+        _lidar_bins(np.abs(z), np.angle(z) % (np.pi * 2), group, out, conf.num_bins, float(conf.max_dist),
+                    bool(conf.alias))
     return list(out)
 
 
