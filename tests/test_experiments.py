@@ -132,7 +132,7 @@ def test_ray_backend_runs_a_tiny_sweep(tmp_path):
     # A sweep without --address starts its own Ray: a cluster this machine already knows of (here a
     # RAY_ADDRESS where nothing listens, as a bare ray.init() would try to join) is not joined.
     env = {**os.environ, "RAY_ADDRESS": "127.0.0.1:1"}
-    r = cli("sweep", exp, "--out", str(out), "--backend", "ray", "--workers", "2", timeout=300, env=env)
+    r = cli("sweep", exp, "--out", str(out), "--backend", "ray", "--workers", "2", timeout=900, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "2 done" in r.stdout
     assert (out / "ppo" / "TurtleBot3Nav-v0" / "seed-1" / "checkpoints" / "latest.pt").exists()

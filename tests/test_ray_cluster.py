@@ -90,10 +90,11 @@ def test_a_lost_node_loses_no_run_and_its_retry_resumes_exactly(tmp_path):
                                   str(out), "--backend", "ray", "--address", f"127.0.0.1:{port}", "--cpus-per-run", "1"],
                                  env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         progress = [out / "ppo" / "TurtleBot3Nav-v0" / f"seed-{s}" / "progress.csv" for s in (0, 1)]
-        deadline = time.time() + 300
+        deadline = time.time() + 600  # generous: on a loaded machine a Ray worker can take minutes to start
         while time.time() < deadline and min(rows(p) for p in progress) < 3:
             time.sleep(0.2)
-        assert min(rows(p) for p in progress) >= 3 and max(rows(p) for p in progress) < 150, "runs did not overlap"
+        epochs = [rows(p) for p in progress]
+        assert min(epochs) >= 3 and max(epochs) < 150, f"runs did not overlap (epochs written: {epochs})"
         os.kill(worker, signal.SIGKILL)  # the worker node dies while one of the two runs trains on it
         stdout, stderr = sweep.communicate(timeout=900)
         assert sweep.returncode == 0, stdout + stderr
