@@ -10,7 +10,7 @@
 #       the sweep's driver is this checkout's (it reads the finished marks that --restore writes and
 #       holds the folder lock), every `evosafe train` it starts runs COMMIT's code, so all of a
 #       study's runs come from one training code however far the project has moved since.
-#       Finished runs are skipped, interrupted ones resumed; options after WORKERS go to the sweep
+#       Finished runs are skipped, interrupted ones resumed before new ones start; options after WORKERS go to the sweep
 #       (`--algos sm-ppo` trains only those runs). New worktrees go beside this checkout
 #       (or under $WORKTREES). Run it in the background:
 #         nohup experiments/continue_study.sh run ... > ../study.log 2>&1 &

@@ -67,6 +67,36 @@ def test_sweep_of_a_part_of_the_file_keeps_only_the_algorithms_and_envs_named(tm
         assert not (tmp_path / "o").exists()  # refused before anything is written
 
 
+class RecordingBackend:
+    """Runs nothing: notes the order in which the sweep hands out its jobs, and calls each done."""
+
+    def __init__(self):
+        self.order = []
+
+    def run(self, jobs, on_done):
+        for key, *_ in jobs:
+            self.order.append(key)
+            on_done(key, {"rc": 0, "status": "new", "reason": ""})
+
+
+def test_a_sweep_starts_its_interrupted_runs_before_its_new_ones(tmp_path):
+    exp = load_experiment(write_exp(tmp_path / "e.yaml", {"ppo": {}, "ppo-lag": {}}, seeds=3))
+    out = str(tmp_path / "out")
+    def state(algo, seed, finished):
+        ckpt.save(ckpt.checkpoint_path(os.path.join(out, algo, "TurtleBot3Nav-v0", f"seed-{seed}")),
+                  {"format": ckpt.FORMAT, "config": {}, "epoch": 1, "total_steps": 256, "finished": finished,
+                   "agent": {}, "algo": {}, "episodes": {}})
+    state("ppo-lag", 2, False)   # interrupted, last in the file's order
+    state("ppo-lag", 0, False)   # interrupted
+    state("ppo", 1, True)        # finished: not run again
+    backend = RecordingBackend()
+    summary = run_sweep(exp, out, backend, echo=lambda *_: None)
+    assert backend.order == ["ppo-lag/TurtleBot3Nav-v0/seed-0", "ppo-lag/TurtleBot3Nav-v0/seed-2",
+                             "ppo/TurtleBot3Nav-v0/seed-0", "ppo/TurtleBot3Nav-v0/seed-2",
+                             "ppo-lag/TurtleBot3Nav-v0/seed-1"]
+    assert summary["skipped"] == ["ppo/TurtleBot3Nav-v0/seed-1"] and len(summary["resumed"]) == 2
+
+
 @pytest.mark.slow
 def test_local_sweep_then_rerun_skips_everything(tmp_path):
     exp = write_exp(tmp_path / "e.yaml", {"ppo": {}, "ppo-lag": {}})

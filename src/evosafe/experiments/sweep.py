@@ -274,7 +274,8 @@ def run_sweep(exp: Experiment, out_dir: str, backend, echo=print) -> dict:
 
 
 def run_many(items, backend, echo=print, title: str = "") -> dict:
-    """Run the combinations of several experiments as one pool of jobs on ``backend``.
+    """Run the combinations of several experiments as one pool of jobs on ``backend``: the
+    interrupted runs first, then the new ones, each in the files' order; finished runs are skipped.
 
     ``items``: ``(experiment, out_dir, label)``; ``label`` prefixes the runs' names in messages
     (``evosafe tune`` runs several trials, each its own experiment folder, side by side so that
@@ -298,6 +299,9 @@ def run_many(items, backend, echo=print, title: str = "") -> dict:
                 ckpt.atomic_write_text(cfg_path, yaml.safe_dump(run.overrides, sort_keys=False))
                 status_of[key] = status
                 jobs.append((key, run.run_dir, cfg_path, log_path(run, out_dir)))
+        # Interrupted runs first, then new ones, each in the file's order: a sweep that is stopped
+        # again (a session's end, a lost node) then leaves as few half-trained runs as it can.
+        jobs.sort(key=lambda job: status_of[job[0]] != "resume")
         echo(f"{title}: {len(jobs)} runs to do ({sum(s == 'resume' for s in status_of.values())} to resume), "
              f"{len(summary['skipped'])} finished already")
 
