@@ -10,9 +10,9 @@
 #       the sweep's driver is this checkout's (it reads the finished marks that --restore writes and
 #       holds the folder lock), every `evosafe train` it starts runs COMMIT's code, so all of a
 #       study's runs come from one training code however far the project has moved since.
-#       Finished runs are skipped, interrupted ones resumed before new ones start; options after WORKERS go to the sweep
-#       (`--algos sm-ppo` trains only those runs). New worktrees go beside this checkout
-#       (or under $WORKTREES). Run it in the background:
+#       Finished runs are skipped, interrupted ones resumed before new ones start; options
+#       after WORKERS go to the sweep (`--algos sm-ppo` trains only those runs). New worktrees go
+#       beside this checkout (or under $WORKTREES). Run it in the background:
 #         nohup experiments/continue_study.sh run ... > ../study.log 2>&1 &
 # save: stop the sweep first: SIGTERM to the sweep itself (pkill -TERM -f "sweep .*EXPERIMENT");
 #       its `evosafe train` children get SIGTERM when it ends and each resumes later from its last

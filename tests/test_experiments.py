@@ -82,6 +82,7 @@ class RecordingBackend:
 def test_a_sweep_starts_its_interrupted_runs_before_its_new_ones(tmp_path):
     exp = load_experiment(write_exp(tmp_path / "e.yaml", {"ppo": {}, "ppo-lag": {}}, seeds=3))
     out = str(tmp_path / "out")
+
     def state(algo, seed, finished):
         ckpt.save(ckpt.checkpoint_path(os.path.join(out, algo, "TurtleBot3Nav-v0", f"seed-{seed}")),
                   {"format": ckpt.FORMAT, "config": {}, "epoch": 1, "total_steps": 256, "finished": finished,
