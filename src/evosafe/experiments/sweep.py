@@ -301,6 +301,7 @@ def run_many(items, backend, echo=print, title: str = "") -> dict:
                 jobs.append((key, run.run_dir, cfg_path, log_path(run, out_dir)))
         # Interrupted runs first, then new ones, each in the file's order: a sweep that is stopped
         # again (a session's end, a lost node) then leaves as few half-trained runs as it can.
+        # The local backend starts jobs in this order; Ray receives them in it but may reorder.
         jobs.sort(key=lambda job: status_of[job[0]] != "resume")
         echo(f"{title}: {len(jobs)} runs to do ({sum(s == 'resume' for s in status_of.values())} to resume), "
              f"{len(summary['skipped'])} finished already")
