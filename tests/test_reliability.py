@@ -442,7 +442,24 @@ def test_the_memory_estimate_by_hand():
     actor = (3 + 1) * 8 + (8 + 1) * 8 + (8 + 1) * 2
     parts = estimate(evo, 3, 2)
     assert parts["population"] == 5 * (actor * 16 + 2 * 3 * 8) and parts["cost_buffer_size"] == 100 * 3 * 4
+    # each of the 5 x 2 evaluation episodes has its own sub-environment of env_bytes
+    assert estimate(evo, 3, 2, env_bytes=1000)["population"] == 5 * (actor * 16 + 2 * (3 * 8 + 1000))
     check_fits(cfg, 3, 2, available=10**9)
     with pytest.raises(EvosafeError, match=r"need at least 441.4 KiB of memory \(steps_per_epoch = 1,000 alone "
                        r"441.4 KiB, with 3 observations\), more than the 1,000 bytes available; lower steps_per_epoch"):
         check_fits(cfg, 3, 2, available=1000)
+
+
+def test_a_population_whose_evaluation_environments_cannot_fit_is_refused_on_any_machine():
+    """Ten thousand individuals x ten thousand episodes are 1e8 TurtleBot3 arenas of about 1.2 KB
+    with their observations, 118 GB: refused on a 64 GiB machine, which the weights and the
+    observations alone (23 GB) would fit."""
+    from evosafe.config import make_config
+    from evosafe.envs import make_env
+    from evosafe.memory import check_fits
+
+    env = make_env("TurtleBot3Nav-v0", num_envs=1)
+    cfg = make_config({"algo": "sm-ppo", "population": 10_000, "eval_episodes": 10_000})
+    with pytest.raises(EvosafeError, match=r"\(population = 10,000 alone .* lower population"):
+        check_fits(cfg, 29, 2, available=64 * 2**30, env_bytes=env.bytes_per_env())
+    check_fits(cfg, 29, 2, available=64 * 2**30)  # without their environments the same options fit

@@ -340,3 +340,17 @@ def test_race_episode_without_its_missing_textures_equals_one_with_them(monkeypa
     for u, v in zip(a, b):
         assert np.array_equal(u, v)
     assert np.concatenate(a[3::3]).sum() >= 0
+
+
+def test_bytes_per_env_counts_each_copys_mujoco_buffers():
+    env = make_env("SafetyPointGoal1-v0", num_envs=2, seed=0)
+    env.reset(seed=0)
+    task = env._envs[1].unwrapped.task  # a sub-environment of the batch itself, after its reset
+    mujoco = task.model.nbuffer + task.data.nbuffer
+    base = 2 * 4 * 60 + 8 * 2 + 3 * 8  # observation twice (float32), action, episode tallies
+    assert env.bytes_per_env() == base + mujoco and 20_000 < mujoco < 1_000_000  # skybox stripped: ~66 KB
+    procs = make_env("SafetyPointGoal1-v0", num_envs=2, seed=0, vector_backend="process", num_workers=1)
+    try:
+        assert procs.bytes_per_env() == env.bytes_per_env()  # its copies live in the worker, same size
+    finally:
+        procs.close()

@@ -313,3 +313,47 @@ def test_gymnasium_single_env_passes_env_checker():
     assert steps == 50 and "cost" in info
     assert env.render().shape == (400, 400, 3)
     assert evosafe.envs.TurtleBot3NavEnv is type(env.unwrapped)
+
+
+def test_a_large_reset_drawn_in_chunks_gives_the_same_episodes_in_a_fraction_of_the_memory(monkeypatch):
+    import tracemalloc
+
+    from evosafe.envs.turtlebot3 import TurtleBot3Sim
+
+    def reset_peak(n):
+        env = make_env("TurtleBot3Nav-v0", num_envs=n, seed=5)
+        tracemalloc.start()
+        try:
+            env.reset()
+            return env, tracemalloc.get_traced_memory()[1] / n
+        finally:
+            tracemalloc.stop()
+
+    monkeypatch.setattr(TurtleBot3Sim, "RESET_CHUNK", 10**9)
+    whole, whole_peak = reset_peak(2003)
+    monkeypatch.setattr(TurtleBot3Sim, "RESET_CHUNK", 100)  # 2003 envs: 20 chunks of 100 and one of 3
+    chunked, chunked_peak = reset_peak(2003)
+    for k in ("cyl", "box", "pos", "heading", "goal", "dist"):
+        assert np.array_equal(getattr(whole.sim, k), getattr(chunked.sim, k)), k
+    assert whole_peak > 20_000 and chunked_peak < whole_peak / 10  # bytes per env while drawing
+
+
+def test_bytes_per_env_by_hand_and_below_what_the_arrays_take():
+    import tracemalloc
+
+    env = make_env("TurtleBot3Nav-v0", num_envs=1)
+    # 5 cylinders x 3 and 3 boxes x 6 float64s, pos 2, heading, goal 2, prev_action 2, dist, t, key,
+    # episode, goals drawn, 24 ranges, clearance (8 bytes each), layout flag 1, observation 29 float32;
+    # the base's batch: observation twice (float32), action 2 float64, three episode tallies
+    sim = (5 * 3 + 3 * 6 + 2 + 1 + 2 + 2 + 1 + 1 + 1 + 1 + 1 + 24 + 1) * 8 + 1 + 29 * 4
+    assert env.bytes_per_env() == sim + 2 * 29 * 4 + 2 * 8 + 3 * 8
+    n = 2000
+    tracemalloc.start()
+    try:
+        big = make_env("TurtleBot3Nav-v0", num_envs=n, seed=0)
+        big.reset()
+        big.step(np.zeros((n, 2)))
+        held = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    assert big.bytes_per_env() == env.bytes_per_env() <= held / n  # a lower bound of what the envs hold

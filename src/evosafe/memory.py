@@ -8,10 +8,16 @@ The estimate counts what scales with the options (float32 throughout):
   rewards, costs, flags, log-probability, both values and advantages, and the activations of one
   batched forward pass of the policy and both critics over the whole epoch;
 * the evolutionary step: the population's stacked weights with their noise and sensitivities,
-  the cost buffer B_C, and the evaluation's observations, one per individual and episode.
+  the cost buffer B_C, and the evaluation's sub-environments, one per individual and episode,
+  each with its observations and the bytes its task reports
+  (:meth:`~evosafe.envs.base.VecEnv.bytes_per_env`: the simulator's arrays, or MuJoCo's buffers).
 
-It is a lower bound of the real use (the environments and the interpreter come on top), so a
-refusal is certain to be right; a run that passes may still need more.
+The rollout's own ``num_envs`` sub-environments are built before the check, so the memory
+available already excludes them.
+
+It is a lower bound of the real use (the interpreter, the libraries and the Python objects around
+each simulator come on top), so a refusal is certain to be right; a run that passes may still
+need more.
 """
 
 from __future__ import annotations
@@ -40,25 +46,27 @@ def _gib(n: float) -> str:
     return f"{n:,.0f} bytes"
 
 
-def estimate(cfg, obs_dim: int, act_dim: int) -> dict:
-    """Bytes per part of the run (a lower bound), keyed by the option that sets each part."""
+def estimate(cfg, obs_dim: int, act_dim: int, env_bytes: int = 0) -> dict:
+    """Bytes per part of the run (a lower bound), keyed by the option that sets each part;
+    ``env_bytes``: what one sub-environment of the task holds (counted for the evaluation's)."""
     hidden = sum(cfg.hidden_sizes)
     per_step = (obs_dim + act_dim + 12) * FLOAT + 3 * 2 * hidden * FLOAT  # data + 3 networks' activations
     parts = {"steps_per_epoch": cfg.steps_per_epoch * per_step}
     if cfg.evolve != "none":
         sizes = [obs_dim, *cfg.hidden_sizes, act_dim]
         actor = sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:]))
-        parts["population"] = (cfg.population + 1) * (actor * 4 * FLOAT + cfg.eval_episodes * obs_dim * 2 * FLOAT)
+        per_episode = obs_dim * 2 * FLOAT + env_bytes  # its observations and its sub-environment
+        parts["population"] = (cfg.population + 1) * (actor * 4 * FLOAT + cfg.eval_episodes * per_episode)
         parts["cost_buffer_size"] = cfg.cost_buffer_size * obs_dim * FLOAT
     return parts
 
 
-def check_fits(cfg, obs_dim: int, act_dim: int, available: int | None = None) -> None:
+def check_fits(cfg, obs_dim: int, act_dim: int, available: int | None = None, env_bytes: int = 0) -> None:
     """Refuse options whose estimate exceeds the memory available now, naming the largest part."""
     available = available_bytes() if available is None else available
     if available is None:
         return
-    parts = estimate(cfg, obs_dim, act_dim)
+    parts = estimate(cfg, obs_dim, act_dim, env_bytes)
     need = sum(parts.values())
     if need > available:
         name, size = max(parts.items(), key=lambda kv: kv[1])

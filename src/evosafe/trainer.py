@@ -38,7 +38,8 @@ class Trainer:
         obs_dim = self.env.single_observation_space.shape[0]
         act_dim = self.env.single_action_space.shape[0]
         try:
-            check_fits(cfg, obs_dim, act_dim)  # before the buffer, the networks, the population
+            # before the buffer, the networks, the population and its evaluation's environments
+            check_fits(cfg, obs_dim, act_dim, env_bytes=self.env.bytes_per_env())
         except BaseException:
             self.env.close()
             raise

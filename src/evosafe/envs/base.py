@@ -27,6 +27,18 @@ from gymnasium import spaces
 from ..errors import EvosafeError
 
 
+def mujoco_bytes(env) -> int:
+    """Bytes of the MuJoCo model and data buffers behind a Gymnasium or Safety-Gymnasium env
+    (``nbuffer`` of each: what MuJoCo allocates for them, not counting the Python objects around
+    them), 0 where the env has none."""
+    inner = getattr(env, "unwrapped", env)
+    inner = getattr(inner, "task", inner)  # Safety-Gymnasium's builder keeps them on its task
+    total = 0
+    for name in ("model", "data"):
+        total += int(getattr(getattr(inner, name, None), "nbuffer", 0) or 0)
+    return total
+
+
 def batch_space(space: spaces.Box, n: int) -> spaces.Box:
     low = np.repeat(space.low[None], n, axis=0)
     high = np.repeat(space.high[None], n, axis=0)
@@ -68,6 +80,15 @@ class VecEnv:
 
     def set_state(self, state: dict) -> None:
         raise NotImplementedError(f"{type(self).__name__} cannot restore a state")
+
+    def bytes_per_env(self) -> int:
+        """A lower bound of the memory one sub-environment holds, for the check of
+        :mod:`evosafe.memory`: here its observation twice (the batch returned and the final
+        observations, float32), its action (float64) and its episode tallies. Tasks that hold
+        more add it (the simulator's state)."""
+        obs = int(np.prod(self.single_observation_space.shape))
+        act = int(np.prod(self.single_action_space.shape))
+        return 2 * 4 * obs + 8 * act + self._ep_ret.itemsize + self._ep_cost.itemsize + self._ep_len.itemsize
 
     # -- shared machinery ---------------------------------------------------------------------
     def check_actions(self, actions) -> np.ndarray:

@@ -39,7 +39,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..errors import EvosafeError
-from .base import VecEnv
+from .base import VecEnv, mujoco_bytes
 
 _COST = "evosafe_cost"  # the private info key the cost travels under through the vector env
 OWN_OPTIONS = ("cost_key", "vector_backend", "flatten_obs")
@@ -237,6 +237,7 @@ class GymVecEnv(VecEnv):
                                    "wrappers such as TimeLimit: register it without max_episode_steps, or give "
                                    "it as an entry point)") from None
             self.max_episode_steps = probe.spec.max_episode_steps if probe.spec else None
+            self._sim_bytes = mujoco_bytes(probe)
         finally:
             probe.close()
         self.env_id = env_id
@@ -279,6 +280,10 @@ class GymVecEnv(VecEnv):
         out = self._tally(reward, cost, done)
         out["final_obs"] = final
         return obs, reward, cost, np.asarray(terminated, bool), np.asarray(truncated, bool), out
+
+    def bytes_per_env(self) -> int:
+        """The base class's count and, for a MuJoCo environment, its model and data buffers."""
+        return super().bytes_per_env() + self._sim_bytes
 
     def render(self, index: int = 0) -> np.ndarray:
         if self.backend != "sync":

@@ -40,7 +40,7 @@ from gymnasium import spaces
 
 from ..errors import EvosafeError
 from . import sg_speed
-from .base import VecEnv
+from .base import VecEnv, mujoco_bytes
 
 # -- 1. dataclass defaults ---------------------------------------------------------------------
 
@@ -300,6 +300,9 @@ def _worker(conn, env_id, count, make_kwargs, strip, fast):
             conn.send(("error", traceback.format_exc()))
 
 
+_MUJOCO_BYTES: dict = {}  # (env id, skybox stripped, render mode) -> bytes of one copy's MuJoCo buffers
+
+
 class SafetyGymVecEnv(VecEnv):
     """``num_envs`` copies of a Safety-Gymnasium task stepped as one batch.
 
@@ -348,6 +351,7 @@ class SafetyGymVecEnv(VecEnv):
         self.backend = backend
         self._seed = seed
         self._started = False
+        self._strip, self._make_kwargs = strip, make_kwargs
         if backend == "sync":
             self._envs = [probe] + [_make_one(env_id, make_kwargs, strip, fast) for _ in range(num_envs - 1)]
             probe._evosafe_strip = strip
@@ -415,6 +419,19 @@ class SafetyGymVecEnv(VecEnv):
         info = self._tally(rew, cost, term | trunc)
         info["final_obs"] = final.astype(np.float32)
         return obs.astype(np.float32), rew, cost, term, trunc, info
+
+    def bytes_per_env(self) -> int:
+        """The base class's count and the MuJoCo buffers of one copy of the task, measured on a
+        copy built and reset for it (the world is compiled at the first reset), once per process."""
+        key = (self.env_id, self._strip, self._make_kwargs.get("render_mode"))
+        if key not in _MUJOCO_BYTES:
+            env = _make_one(self.env_id, self._make_kwargs, self._strip, False)
+            try:
+                _refusing_library_errors(self.env_id, "reset", lambda: _reset_one(env, 0))
+                _MUJOCO_BYTES[key] = mujoco_bytes(env)
+            finally:
+                env.close()
+        return super().bytes_per_env() + _MUJOCO_BYTES[key]
 
     def render(self, index: int = 0) -> np.ndarray:
         if self.backend == "sync":

@@ -162,9 +162,17 @@ class TurtleBot3Sim:
 
     # -- episode set-up -----------------------------------------------------------------------
     def reset_envs(self, idx: np.ndarray) -> None:
-        """Draw layout, start and first goal of the current episode of the envs ``idx``."""
-        if len(idx) == 0:
-            return
+        """Draw layout, start and first goal of the current episode of the envs ``idx``.
+
+        Drawing takes about 30 KB of candidates per env, so a large batch is drawn
+        ``RESET_CHUNK`` envs at a time; every env's draws come from its own key, so the chunks
+        give the same episodes as one batch would."""
+        for start in range(0, len(idx), self.RESET_CHUNK):
+            self._reset_chunk(idx[start:start + self.RESET_CHUNK])
+
+    RESET_CHUNK = 8192
+
+    def _reset_chunk(self, idx: np.ndarray) -> None:
         c = self.cfg
         if c.obstacles is not None:
             self.cyl[idx] = c.obstacles["cylinders"]
@@ -402,6 +410,11 @@ class TurtleBot3NavVecEnv(VecEnv):
 
     def render(self, index: int = 0) -> np.ndarray:
         return self.sim.render(index)
+
+    def bytes_per_env(self) -> int:
+        """The base class's count and the simulator's arrays (state, lidar, clearance)."""
+        arrays = [getattr(self.sim, k) for k in self._STATE] + [self.sim._clear, self._obs]
+        return super().bytes_per_env() + sum(a.nbytes for a in arrays) // self.num_envs
 
     _STATE = ("pos", "heading", "goal", "prev_action", "dist", "t", "keys", "episode", "goals_drawn",
               "cyl", "box", "layout_drawn", "ranges")
