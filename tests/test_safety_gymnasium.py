@@ -348,7 +348,12 @@ def test_bytes_per_env_counts_each_copys_mujoco_buffers():
     task = env._envs[1].unwrapped.task  # a sub-environment of the batch itself, after its reset
     mujoco = task.model.nbuffer + task.data.nbuffer
     base = 2 * 4 * 60 + 8 * 2 + 3 * 8  # observation twice (float32), action, episode tallies
+    sgmod._MUJOCO_BYTES.clear()
+    np.random.seed(3)
+    drawn = np.random.get_state()[1].copy()
     assert env.bytes_per_env() == base + mujoco and 20_000 < mujoco < 1_000_000  # skybox stripped: ~66 KB
+    # the copy it builds leaves NumPy's global generator as it was (a run's draws do not move)
+    assert np.array_equal(np.random.get_state()[1], drawn)
     procs = make_env("SafetyPointGoal1-v0", num_envs=2, seed=0, vector_backend="process", num_workers=1)
     try:
         assert procs.bytes_per_env() == env.bytes_per_env()  # its copies live in the worker, same size

@@ -425,12 +425,14 @@ class SafetyGymVecEnv(VecEnv):
         copy built and reset for it (the world is compiled at the first reset), once per process."""
         key = (self.env_id, self._strip, self._make_kwargs.get("render_mode"))
         if key not in _MUJOCO_BYTES:
+            state = np.random.get_state()  # building a task draws from NumPy's global generator
             env = _make_one(self.env_id, self._make_kwargs, self._strip, False)
             try:
                 _refusing_library_errors(self.env_id, "reset", lambda: _reset_one(env, 0))
                 _MUJOCO_BYTES[key] = mujoco_bytes(env)
             finally:
                 env.close()
+                np.random.set_state(state)
         return super().bytes_per_env() + _MUJOCO_BYTES[key]
 
     def render(self, index: int = 0) -> np.ndarray:
