@@ -450,7 +450,7 @@ def test_the_memory_estimate_by_hand():
         check_fits(cfg, 3, 2, available=1000)
 
 
-def test_a_population_whose_evaluation_environments_cannot_fit_is_refused_on_any_machine():
+def test_a_population_whose_evaluation_environments_do_not_fit_is_refused():
     """Ten thousand individuals x ten thousand episodes are 1e8 TurtleBot3 arenas of about 1.2 KB
     with their observations, 118 GB: refused on a 64 GiB machine, which the weights and the
     observations alone (23 GB) would fit."""
