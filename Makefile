@@ -23,7 +23,7 @@ demo: $(STAMP)
 	@echo "Pareto figure: demo-out/study/pareto-TurtleBot3Nav-v0.png (table: demo-out/study/results.md)"
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=20
 
 # The unit and math tests (no test marked slow: those train, resume, kill or sweep real runs).
 test-fast: $(STAMP)
