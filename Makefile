@@ -22,12 +22,15 @@ demo: $(STAMP)
 	$(BIN)/evosafe render demo-out/study/sm-ppo/TurtleBot3Nav-v0/seed-0 --out demo-out/sm-ppo-episode.gif
 	@echo "Pareto figure: demo-out/study/pareto-TurtleBot3Nav-v0.png (table: demo-out/study/results.md)"
 
+# The tests run in parallel, one worker per core up to 4 (pytest-xdist); the Ray tests share one.
+PYTEST := $(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist loadgroup
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q --durations=20
+	$(PYTEST) --durations=20
 
 # The unit and math tests (no test marked slow: those train, resume, kill or sweep real runs).
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(PYTEST) -m "not slow"
 
 # The documentation site (docs/, mkdocs.yml) into site/; --strict: a broken link fails.
 docs: $(STAMP)

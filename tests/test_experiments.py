@@ -156,6 +156,7 @@ def test_a_failing_run_is_reported_and_does_not_stop_the_others(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # make test runs the Ray tests one after another, on one worker
 def test_ray_backend_runs_a_tiny_sweep(tmp_path):
     pytest.importorskip("ray")
     exp = write_exp(tmp_path / "e.yaml", {"ppo": {}}, seeds=2, steps=512)

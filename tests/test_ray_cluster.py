@@ -3,7 +3,10 @@ authentication): the worker node's raylet is killed with SIGKILL while a run tra
 sweep still ends with every run finished, and the resumed run's final weights equal those of an
 uninterrupted run of the same options. The cluster is stopped whatever happens, and only it:
 its processes carry a marker in their environment, and those are the ones ended (``ray stop``
-would end every Ray on the machine)."""
+would end every Ray on the machine). It tells the two nodes' raylets from the others by the ones
+that appear while it starts them, so no other Ray may start meanwhile: the Ray tests share one
+xdist group, which `make test` runs on one worker, one test after another (tests/conftest.py says
+at what priority)."""
 
 import os
 import signal
@@ -64,6 +67,7 @@ def rows(path) -> int:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # make test runs the Ray tests one after another, on one worker
 def test_a_lost_node_loses_no_run_and_its_retry_resumes_exactly(tmp_path):
     token = tmp_path / "token"
     token.write_text(os.urandom(16).hex())

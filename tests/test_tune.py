@@ -231,6 +231,7 @@ def test_one_search_per_folder(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # make test runs the Ray tests one after another, on one worker
 def test_ray_backend_runs_a_trial(tmp_path):
     path = write(tmp_path / "e.yaml", algorithms={"sm-ppo": {}}, tune={"trials": 1})
     out = tmp_path / "out"
