@@ -22,7 +22,8 @@ demo: $(STAMP)
 	$(BIN)/evosafe render demo-out/study/sm-ppo/TurtleBot3Nav-v0/seed-0 --out demo-out/sm-ppo-episode.gif
 	@echo "Pareto figure: demo-out/study/pareto-TurtleBot3Nav-v0.png (table: demo-out/study/results.md)"
 
-# The tests run in parallel, one worker per core up to 4 (pytest-xdist); the Ray tests share one.
+# The tests run in parallel, one worker per core up to 4 (pytest-xdist); the Ray tests run one
+# after another on one of them (their xdist_group).
 PYTEST := $(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist loadgroup
 
 test: $(STAMP)
