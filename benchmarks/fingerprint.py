@@ -1,6 +1,6 @@
 """Fingerprints of short seeded runs of every algorithm, with and without evolution.
 
-A refactor that must not change a trained number (issue #15) is checked by running this script
+A refactor that must not change a trained number is checked by running this script
 before and after it and comparing the two outputs line by line (``diff``): each line is one
 short run on TurtleBot3Nav-v0 and holds the SHA-256 of its final checkpoint's weights (agent,
 algorithm state, evolution state) and of its logs (``progress.csv``, ``evolution.csv``) with the

@@ -95,6 +95,20 @@ def test_a_whole_update_equals_the_torch_backends(algo):
         assert torch.allclose(s["exp_avg_sq"], r["exp_avg_sq"], rtol=1e-3, atol=1e-9)
 
 
+def test_a_run_sets_numpys_blas_threads_as_it_sets_torchs(tmp_path):
+    # Left alone, OpenBLAS starts one thread per core; beside other busy processes its threads wait
+    # on one another (the next test ran 6 times slower so). A run sets both libraries' count.
+    import evosafe
+    from threadpoolctl import threadpool_info
+
+    for n in (2, 1):
+        evosafe.train(algo="ppo", env="TurtleBot3Nav-v0", steps=512, run_dir=str(tmp_path / str(n)), torch_threads=n,
+                      update_backend="numpy", num_envs=4, steps_per_epoch=256, batch_size=64, update_iters=1,
+                      tensorboard=False)
+        assert {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"} == {n}
+        assert torch.get_num_threads() == n
+
+
 @pytest.mark.slow
 def test_numpy_backend_trains_to_the_torch_backends_quality(tmp_path):
     # Same task, same seeds, both backends: the runs are not bit-identical (float32 rounding),

@@ -86,7 +86,8 @@ class RunOptions:
     checkpoint_every: int = option(10, "epochs between checkpoints (one is always written at the end)", above=0)
     log_window: int = option(100, "Metrics/* are means over the last log_window finished episodes", above=0)
     tensorboard: bool = option(True, "write TensorBoard events")
-    torch_threads: int = option(1, "torch CPU threads (small networks run fastest on one)", above=0)
+    torch_threads: int = option(1, "CPU threads of torch and of NumPy's BLAS (small networks run fastest on one)",
+                               above=0)
 
 
 @dataclass

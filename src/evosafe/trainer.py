@@ -15,6 +15,7 @@ import warnings
 
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 
 from . import checkpoint as ckpt
 from .checkpoint import checkpoint_path
@@ -28,10 +29,20 @@ from .memory import check_fits
 from .rollout import EpisodeLog, RolloutBuffer, collect
 from .rundir import CSV_LOGS, check_belongs, load_run_config, owned_run
 
+
+def use_threads(n: int) -> None:
+    """Run the process's numerics on n CPU threads: torch's, and the BLAS that NumPy calls (the
+    NumPy update backend's matrix products). Left alone, OpenBLAS starts one thread per core; beside
+    other busy processes (a sweep's other runs, a test suite's workers) its threads wait on one
+    another, and the NumPy update at minibatches of 256 ran 6 times slower (measured on 2 cores)."""
+    torch.set_num_threads(n)
+    threadpool_limits(n, user_api="blas")
+
+
 class Trainer:
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
-        torch.set_num_threads(cfg.torch_threads)
+        use_threads(cfg.torch_threads)
         torch.manual_seed(cfg.seed)
         np.random.seed(cfg.seed % (1 << 32))
         self.env = make_env(cfg.env, num_envs=cfg.num_envs, seed=cfg.seed, **cfg.env_options)
