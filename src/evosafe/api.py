@@ -85,8 +85,6 @@ def train(algo: str | None = None, env: str | None = None, steps: int | None = N
     when training hits non-finite numbers (the last good checkpoint is kept).
     """
     from .config import make_config
-    from .rundir import RunLock, check_new_run, is_finished
-    from .trainer import Trainer
 
     say = echo or (lambda _msg: None)
     if resume is not None:
@@ -95,6 +93,9 @@ def train(algo: str | None = None, env: str | None = None, steps: int | None = N
         if extra or config:
             raise EvosafeError(f"--resume continues a run as configured; only --steps may be given, not "
                                f"{', '.join('--' + k.replace('_', '-') for k in sorted(extra)) or '--config'}")
+        from .rundir import RunLock, is_finished
+        from .trainer import Trainer
+
         trainer = Trainer.resume(resume, steps)
         if trainer.finished():
             say(f"{resume}: already finished ({trainer.epoch} epochs); nothing to do")
@@ -107,6 +108,10 @@ def train(algo: str | None = None, env: str | None = None, steps: int | None = N
             return _result(trainer.cfg.run_dir, resumed=True, already_finished=True)
     else:
         cfg = make_config(_run_config(algo, env, steps, seed, run_dir, config, options))
+        # torch is imported after the options are checked, so that a mistake is answered at once
+        from .rundir import check_new_run
+        from .trainer import Trainer
+
         check_new_run(cfg, overwrite)
         trainer = Trainer(cfg)  # checks the algorithm and builds the environment before anything is written
     cfg = trainer.cfg
