@@ -33,6 +33,9 @@ studies:
     tables: [safety_gymnasium/results.md, safety_gymnasium/results.csv]
     logs: safety_gymnasium/runs
     plot: {baseline: ppo}
+  ppo_lag_cost_normalize_halfcheetah:
+    tables: [ppo_lag_cost_normalize_halfcheetah/results.md, ppo_lag_cost_normalize_halfcheetah/results.csv]
+    logs: ppo_lag_cost_normalize_halfcheetah/runs
   safety_gymnasium_published:
     tables: [safety_gymnasium/omnisafe_published.csv]
     source: OmniSafe's benchmarks/on-policy/README.md at commit 005e482 (Table 2), copied by hand and checked
