@@ -7,8 +7,8 @@
 # running std of their discounted sum changes the penalty term's size against the standardised
 # A_R at a given multiplier.
 # Hypothesis: cost normalisation is what puts OmniSafe's published cost far below the limit.
-# The study's Lagrangian PPO settings plus cost_normalize, seed 0 (its run without: 2991 / 17.1
-# at 1e7 steps). Read before the run: supported if the cost of the last 10 epochs falls within
+# The study's Lagrangian PPO settings plus cost_normalize, seed 0 (its run without: 2956 / 17.1
+# at 1e7 steps; corrected after the run, this line had given the three seeds' mean return, 2991). Read before the run: supported if the cost of the last 10 epochs falls within
 # OmniSafe's 3.44 +- 4.77 (at most 8.21); not supported if it stays at 17 or more; one seed is
 # indicative only. Trained with the study's code, revision 493fa8e (experiments/continue_study.sh).
 name: ppo_lag_cost_normalize_halfcheetah

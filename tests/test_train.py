@@ -193,6 +193,16 @@ def test_non_finite_values_stop_training_and_keep_last_checkpoint(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_bad_option_is_refused_before_torch_is_imported():
+    # importing torch takes most of a mistake's answer (about 3 of 4.7 s here); the options come first
+    code = ("import sys, evosafe\n"
+            "try:\n    evosafe.train(algo='ppo', steps=0)\nexcept evosafe.EvosafeError as e:\n    print(e)\n"
+            "print('torch' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines() == ["steps must be > 0, got 0", "False"], r.stdout
+
+
 def test_user_errors_are_one_line_exit_2_and_write_nothing(tmp_path):
     run = tmp_path / "r"
     cases = [
