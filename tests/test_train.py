@@ -192,7 +192,6 @@ def test_non_finite_values_stop_training_and_keep_last_checkpoint(tmp_path):
     assert ckpt.load(str(tmp_path / "run" / "checkpoints" / "latest.pt"))["epoch"] == 2
 
 
-@pytest.mark.slow
 def test_a_bad_option_is_refused_before_torch_is_imported():
     # importing torch takes most of a mistake's answer (about 3 of 4.7 s here); the options come first
     code = ("import sys, evosafe\n"
@@ -203,6 +202,7 @@ def test_a_bad_option_is_refused_before_torch_is_imported():
     assert r.stdout.splitlines() == ["steps must be > 0, got 0", "False"], r.stdout
 
 
+@pytest.mark.slow
 def test_user_errors_are_one_line_exit_2_and_write_nothing(tmp_path):
     run = tmp_path / "r"
     cases = [
