@@ -162,7 +162,20 @@ def report(root: str, pub: dict) -> str:
     hours = sum(r["time"] for r in every) / 3600
     steps = sum(r["steps"] + r["eval_steps"] for r in every)
     md += ["## Compute", "", f"{len(every)} runs ({sum(r['finished'] for r in every)} finished), {steps:,} env steps "
-           f"(evaluation steps included), {hours:.1f} h of training time summed over runs (`Time/Total`).", ""]
+           f"(evaluation steps included), {hours:.1f} h of training time summed over runs (`Time/Total`).", "",
+           "Per run (training time summed over the sessions a run spanned; two runs at a time on a shared 2-vCPU "
+           "machine whose host changed between sessions, so a run's pace says more about its hosts than about the "
+           "algorithm; the speed benchmarks are in docs/benchmarks.md):", "",
+           "| task | algorithm | seed | env steps | evaluation steps | training time (h) | env steps / s |",
+           "|---|---|---:|---:|---:|---:|---:|"]
+    for env in ENVS:
+        for algo in ALGOS:
+            for seed, r in sorted(runs.get((env, algo), {}).items()):
+                total = r["steps"] + r["eval_steps"]
+                pace = f"{total / r['time']:,.0f}" if r["time"] > 0 else "-"
+                md.append(f"| {env} | {algo} | {seed}{'' if r['finished'] else ' (running)'} | {r['steps']:,} | "
+                          f"{r['eval_steps']:,} | {r['time'] / 3600:.2f} | {pace} |")
+    md.append("")
     return "\n".join(md)
 
 

@@ -616,6 +616,9 @@ def test_the_safety_gymnasium_report_judges_the_protocols_criteria_by_hand(tmp_p
     assert "| ppo-lag | 1 / 3 | 2950.00 (1 seed) | 2946.15 +- 306.35 | 4.00 (1 seed) |" in cheetah
     assert "nan" not in md
     assert "14 runs (13 finished)" in md
+    # the per-run compute: 500 epochs of 20,000 steps in 5,000 s of Time/Total, the unfinished run marked
+    assert "| SafetyPointGoal1-v0 | cpo | 5 | 10,000,000 | 0 | 1.39 | 2,000 |" in md
+    assert "| SafetyHalfCheetahVelocity-v1 | ppo | 0 (running) | 2,000,000 | 0 | 0.28 | 2,000 |" in md
 
 
 @pytest.mark.slow
