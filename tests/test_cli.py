@@ -84,3 +84,19 @@ def test_an_allocation_failure_that_still_happens_is_one_line(monkeypatch, capsy
     monkeypatch.setattr(cli_mod, "cmd_envs", other)
     with pytest.raises(RuntimeError, match="a bug"):
         main(["envs"])
+
+
+def test_a_wrong_path_is_refused_before_torch_is_imported(tmp_path):
+    # importing torch was most of the answer to a mistyped path (8-12 s beside two training runs,
+    # 2-4 s after): every command that reads a run, a folder or a file checks it first
+    missing = str(tmp_path / "nope")
+    code = ("import sys\nfrom evosafe.cli import main\n"
+            f"for args in (['eval', {missing!r}], ['render', {missing!r}], ['export', {missing!r}],\n"
+            f"             ['plot', {missing!r}], ['sweep', {missing + '.yaml'!r}], ['tune', {missing + '.yaml'!r}]):\n"
+            "    print(main(args))\n"
+            "print('torch' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines() == ["2"] * 6 + ["False"], (r.stdout, r.stderr)
+    assert len(r.stderr.strip().splitlines()) == 6 and all(line.startswith("evosafe: error:")
+                                                           for line in r.stderr.strip().splitlines()), r.stderr

@@ -4,7 +4,8 @@ A checkpoint is a dict of tensors, numbers, strings, lists and dicts written wit
 to a temporary file in the same directory, flushed to disk, then renamed over the old one, so a
 kill at any moment leaves either the previous or the new checkpoint, never a broken one. Loading
 uses ``torch.load(weights_only=True)``, whose unpickler accepts only those plain types: a file
-crafted to execute code is refused.
+crafted to execute code is refused. torch is imported by the functions that need it, so that the
+paths and atomic writes here cost a command that refuses a wrong path nothing.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import pickle
 import warnings
 
 import numpy as np
-import torch
 
 from .errors import EvosafeError
 
@@ -69,12 +69,16 @@ def save(path: str, state: dict) -> None:
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     except OSError as e:
         raise EvosafeError(f"cannot write {path}: {e.strerror or e}") from None
+    import torch
+
     _replace_atomically(path, lambda fh: torch.save(state, fh))
 
 
 def load(path: str) -> dict:
     """An evosafe checkpoint, loaded without running code (``weights_only``) and checked for its
     format and keys; every failure is one :class:`EvosafeError` naming the file."""
+    import torch
+
     try:
         with warnings.catch_warnings():  # torch's notes on pickle protocols are not the user's business
             warnings.simplefilter("ignore")
@@ -100,6 +104,8 @@ def load(path: str) -> dict:
 def first_non_finite(tree, prefix: str = "") -> str | None:
     """The path of the first floating-point tensor in ``tree`` (nested dicts and lists) holding
     NaN or infinity, else None: weights and optimiser moments must never be saved like that."""
+    import torch
+
     if isinstance(tree, torch.Tensor):
         return prefix if tree.is_floating_point() and not torch.isfinite(tree).all() else None
     items = tree.items() if isinstance(tree, dict) else enumerate(tree) if isinstance(tree, (list, tuple)) else ()
@@ -112,6 +118,8 @@ def first_non_finite(tree, prefix: str = "") -> str | None:
 
 def arrays_to_tensors(d: dict) -> dict:
     """NumPy arrays as tensors (uint64 viewed as int64) so weights_only loading accepts them."""
+    import torch
+
     out = {}
     for k, v in d.items():
         if isinstance(v, np.ndarray):
@@ -124,6 +132,8 @@ def arrays_to_tensors(d: dict) -> dict:
 
 
 def tensors_to_arrays(d: dict) -> dict:
+    import torch
+
     out = {}
     for k, v in d.items():
         if k.endswith("__uint64"):

@@ -366,9 +366,9 @@ def cmd_eval(args) -> int:
 def cmd_render(args) -> int:
     from .evaluation import load_agent, record_episode
 
-    agent, cfg = load_agent(args.run_dir)
     if args.steps < 1:
         raise EvosafeError(f"--steps must be >= 1, got {args.steps}")
+    agent, cfg = load_agent(args.run_dir)
     out = args.out or os.path.join(args.run_dir, "episode.gif")
     act = agent.policy(not args.stochastic, args.seed)
     frames, ret, cost = record_episode(lambda obs, env: act(obs), cfg.env, cfg.env_options, args.seed, args.steps)
@@ -380,9 +380,10 @@ def cmd_render(args) -> int:
 def cmd_export(args) -> int:
     from .envs import make_env
     from .evaluation import load_agent
-    from .export import export_onnx
 
     agent, cfg = load_agent(args.run_dir)
+    from .export import export_onnx  # torch.onnx: once the run is known to be there
+
     env = make_env(cfg.env, num_envs=1, seed=0, **cfg.env_options)
     low, high = env.single_action_space.low, env.single_action_space.high
     env.close()

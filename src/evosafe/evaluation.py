@@ -7,11 +7,9 @@ from __future__ import annotations
 import os
 
 from . import checkpoint as ckpt
-from .agent import Agent
 from .config import saved_config
 from .envs import make_env
 from .errors import EvosafeError
-from .rollout import play_episodes
 from .rundir import check_belongs, is_run_dir, load_run_config
 
 
@@ -36,6 +34,8 @@ def load_agent(run_dir: str):
     spaces = {"obs": list(env.single_observation_space.shape), "act": list(env.single_action_space.shape)}
     env.close()
     check_belongs(state, cfg, spaces, path)
+    from .agent import Agent  # torch: imported once the run's files are known to be there
+
     agent = Agent(spaces["obs"][0], spaces["act"][0], cfg, cfg.num_envs)
     agent.load_state_dict(state["agent"])
     agent.eval()
@@ -50,6 +50,8 @@ def run_episodes(agent, env_id: str, env_options: dict, episodes: int, seed: int
     """
     if episodes < 1:
         raise EvosafeError(f"--episodes must be >= 1, got {episodes}")
+    from .rollout import play_episodes
+
     env = make_env(env_id, num_envs=episodes, seed=seed, **env_options)
     try:
         return play_episodes(env, agent.policy(deterministic, seed), [seed + i for i in range(episodes)])
