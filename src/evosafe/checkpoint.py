@@ -4,8 +4,8 @@ A checkpoint is a dict of tensors, numbers, strings, lists and dicts written wit
 to a temporary file in the same directory, flushed to disk, then renamed over the old one, so a
 kill at any moment leaves either the previous or the new checkpoint, never a broken one. Loading
 uses ``torch.load(weights_only=True)``, whose unpickler accepts only those plain types: a file
-crafted to execute code is refused. torch is imported by the functions that need it, so that the
-paths and atomic writes here cost a command that refuses a wrong path nothing.
+crafted to execute code is refused. torch is imported inside the functions that use it: a command
+that only needs the paths and atomic writes here (and refuses a wrong path) does not wait for it.
 """
 
 from __future__ import annotations
