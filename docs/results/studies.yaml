@@ -33,6 +33,10 @@ studies:
     tables: [safety_gymnasium/results.md, safety_gymnasium/results.csv]
     logs: safety_gymnasium/runs
     plot: {baseline: ppo}
+  safety_gymnasium_evolution:
+    tables: [safety_gymnasium/evolution.md]
+    logs: safety_gymnasium/runs
+    script: [experiments/evolution_report.py, "{results}/safety_gymnasium/runs", --algos, sm-ppo]
   ppo_lag_cost_normalize_halfcheetah:
     tables: [ppo_lag_cost_normalize_halfcheetah/results.md, ppo_lag_cost_normalize_halfcheetah/results.csv]
     logs: ppo_lag_cost_normalize_halfcheetah/runs
