@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 
 import numpy as np
@@ -38,7 +39,12 @@ def find_evolution_logs(root: str, algos=None) -> list[tuple[str, str]]:
         if algos and rel.split(os.sep)[0] not in algos:
             continue
         out.append((rel.replace(os.sep, "/"), os.path.join(dirpath, name)))
-    return sorted(out)
+    return sorted(out, key=lambda run: _in_number_order(run[0]))
+
+
+def _in_number_order(rel: str) -> list:
+    """A sort key that compares the digits in a path as numbers: ``seed-5`` before ``seed-10``."""
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", rel)]
 
 
 def summarize(rows: list[dict]) -> dict:

@@ -786,3 +786,8 @@ def test_evolution_report_counts_generations_transfers_and_gains_by_hand(tmp_pat
     assert line == "| sm-ppo/E-v0/seed-0 | 2 (9-19) | 1 (50 %) | 1 | 5.00 | 400 | 0.40 | 6,000 |", line
     assert rep.main([str(tmp_path / "nowhere")]) == 2
     assert "is not a folder" in capsys.readouterr().err
+    for seed in (10, 5):  # the runs are listed in seed order, not in the order of their names' characters
+        (tmp_path / "sm-ppo" / "E-v0" / f"seed-{seed}").mkdir()
+        shutil.copy(d / "evolution.csv", tmp_path / "sm-ppo" / "E-v0" / f"seed-{seed}" / "evolution.csv")
+    assert [rel for rel, _ in rep.find_evolution_logs(str(tmp_path))] == [
+        "sm-ppo/E-v0/seed-0", "sm-ppo/E-v0/seed-5", "sm-ppo/E-v0/seed-10"]
