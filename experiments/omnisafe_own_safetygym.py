@@ -28,6 +28,11 @@ the highest ``Metrics/EpCost`` of epochs 0..N, against the same measures of our 
 of training. Inside it: no difference is visible by epoch N. Either reading is one seed and a
 prefix, indicative only; it judges none of the study's criteria, and says nothing about where
 OmniSafe's run would end at 1e7 steps.
+
+Added 2026-12-21, before its run: OmniSafe's CPO, seed 0, the same way and with the same reading,
+against our CPO's three seeds (its row misses OmniSafe's the same way: cost 21.9 +- 1.6 against
+4.70 +- 6.72). It takes about 37 s an epoch here (measured: 2 epochs), so about 190 epochs are
+expected, past where our CPO's cost first rises to the limit (epochs 130-160).
 """
 
 import argparse
