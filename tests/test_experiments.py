@@ -755,6 +755,59 @@ def test_plot_reads_runs_of_different_lengths_at_one_budget(tmp_path):
     assert r.returncode == 2 and "--at-steps" in r.stderr and "Traceback" not in r.stderr
 
 
+def test_the_omnisafe_prefix_report_compares_its_epochs_with_ours_by_hand(tmp_path):
+    """OmniSafe's stopped run is compared with ours at its own last epoch N: means over epochs
+    N-9..N and the peak cost of 0..N, each placed against the range of our seeds; later epochs of
+    ours do not count, and a missing epoch or a run of ours missing is one error line."""
+    import importlib.util
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("prefix", os.path.join(root, "experiments",
+                                                                       "omnisafe_prefix_report.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def log(path, ret, cost, epochs, gz=False):  # ret(e), cost(e) per epoch
+        path.mkdir(parents=True)
+        lines = ["Metrics/EpRet,Metrics/EpCost,Train/Epoch,TotalEnvSteps"]
+        lines += [f"{ret(e)},{cost(e)},{e},{20000 * (e + 1)}" for e in range(epochs)]
+        text = "\n".join(lines) + "\n"
+        if gz:
+            with gzip.open(path / "progress.csv.gz", "wt") as fh:
+                fh.write(text)
+        else:
+            (path / "progress.csv").write_text(text)
+
+    env = "SafetyHalfCheetahVelocity-v1"
+    omni, ours = tmp_path / "omni", tmp_path / "ours"
+    # OmniSafe: 25 epochs (N = 24), return = epoch, cost 3 but 50 at epoch 2
+    log(omni / "PPOLag" / env / "seed-0", lambda e: e, lambda e: 50 if e == 2 else 3, 25)
+    # ours, 500 epochs each: seed 0 return 2 x epoch, cost 20 (peak 40 at epoch 5, 900 after epoch 24);
+    # seed 5 return epoch - 1, cost 30
+    log(ours / "ppo-lag" / env / "seed-0", lambda e: 2 * e, lambda e: 40 if e == 5 else (900 if e > 24 else 20),
+        500, gz=True)
+    log(ours / "ppo-lag" / env / "seed-5", lambda e: e - 1, lambda e: 30, 500, gz=True)
+    md = mod.report(str(omni), str(ours))
+    assert "## PPOLag on SafetyHalfCheetahVelocity-v1, OmniSafe seed 0: epochs 0-24 (500,000 env steps)" in md
+    line = lambda label: next(x for x in md.splitlines() if x.startswith(f"| {label} |"))  # noqa: E731
+    # epochs 15-24: OmniSafe's return 19.5, ours 39.0 and 18.5; cost 3 against 20 and 30; peaks 50, 40, 30
+    assert line("return, epochs 15-24") == "| return, epochs 15-24 | 19.50 | 39.00 | 18.50 | inside our range |"
+    assert line("cost, epochs 15-24") == "| cost, epochs 15-24 | 3.00 | 20.00 | 30.00 | below our range |"
+    assert line("peak cost, epochs 0-24") == "| peak cost, epochs 0-24 | 50.00 | 40.00 | 30.00 | above our range |"
+    assert line("0-9") == "| 0-9 | 4.5 / 7.7 | 9.0 / 22.0 | 3.5 / 30.0 |"
+    assert line("10-19") == "| 10-19 | 14.5 / 3.0 | 29.0 / 20.0 | 13.5 / 30.0 |"
+    assert "| 20-29 |" not in md  # only whole blocks up to N
+    short = tmp_path / "short"
+    log(short / "CPO" / env / "seed-0", lambda e: e, lambda e: 1, 12)
+    assert mod.main([str(short), str(ours)]) == 2  # no CPO run of ours
+    gap = tmp_path / "gap" / "PPOLag" / env / "seed-0"
+    log(gap, lambda e: e, lambda e: 1, 12)
+    rows = (gap / "progress.csv").read_text().splitlines()
+    (gap / "progress.csv").write_text("\n".join(rows[:5] + rows[6:]) + "\n")  # epoch 3 missing
+    with pytest.raises(EvosafeError, match="epochs missing"):
+        mod.report(str(tmp_path / "gap"), str(ours))
+
+
 def test_evolution_report_counts_generations_transfers_and_gains_by_hand(tmp_path, capsys):
     import importlib.util
 
