@@ -87,6 +87,18 @@ def _size(root: str) -> int:
     return sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(root) for f in fs) if os.path.isdir(root) else 0
 
 
+def _remove_carried(dest: str, rel: str) -> None:
+    """Drop a run's carried state, and the folders it leaves empty up to ``in_progress`` itself."""
+    top = os.path.join(dest, "in_progress")
+    shutil.rmtree(os.path.join(top, rel), ignore_errors=True)
+    d = os.path.dirname(os.path.join(top, rel))
+    while os.path.commonpath([d, top]) == top and os.path.isdir(d) and not os.listdir(d):
+        os.rmdir(d)
+        if d == top:
+            break
+        d = os.path.dirname(d)
+
+
 def save(sweep: str, dest: str, algos: list[str] | None = None) -> list[str]:
     done, carried = [], []
     for rel, src in run_dirs(sweep):
@@ -99,7 +111,7 @@ def save(sweep: str, dest: str, algos: list[str] | None = None) -> list[str]:
             for name in ("progress.csv", "evolution.csv"):
                 if os.path.exists(os.path.join(src, name)):
                     _gzip_file(os.path.join(src, name), os.path.join(out, name + ".gz"))
-            shutil.rmtree(os.path.join(dest, "in_progress", rel), ignore_errors=True)
+            _remove_carried(dest, rel)
             done.append(rel)
         elif os.path.exists(ckpt.checkpoint_path(src)):
             out = os.path.join(dest, "in_progress", rel)

@@ -665,7 +665,7 @@ def test_carry_runs_keeps_finished_logs_and_resumes_unfinished_runs_in_another_f
     r = cli("sweep", exp, "--out", str(fresh))
     assert r.returncode == 0 and "0 done, 1 resumed, 1 skipped" in r.stdout, r.stdout  # seed 0: from its logs
     assert carry.main([str(fresh), str(dest)]) == 0  # now finished: it leaves in_progress
-    assert not (dest / "in_progress" / "ppo" / "TurtleBot3Nav-v0" / "seed-1").exists()
+    assert not (dest / "in_progress").exists()  # the last carried run finished: no empty folders left
     assert (dest / "runs" / "ppo" / "TurtleBot3Nav-v0" / "seed-1" / "progress.csv.gz").exists()
 
 
