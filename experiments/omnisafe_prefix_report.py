@@ -32,7 +32,8 @@ BLOCK = 10
 def seeds(folder: str) -> dict:
     """``{seed: rows}`` of the ``seed-N/progress.csv[.gz]`` under ``folder``, sorted by epoch."""
     out = {}
-    for name in sorted(os.listdir(folder)) if os.path.isdir(folder) else []:
+    names = os.listdir(folder) if os.path.isdir(folder) else []
+    for name in sorted(names, key=lambda n: (len(n), n)):  # seed-5 before seed-10
         m = re.fullmatch(r"seed-(\d+)", name)
         path = os.path.join(folder, name, "progress.csv")
         path = path if os.path.exists(path) else path + ".gz"

@@ -40,6 +40,11 @@ studies:
   ppo_lag_cost_normalize_halfcheetah:
     tables: [ppo_lag_cost_normalize_halfcheetah/results.md, ppo_lag_cost_normalize_halfcheetah/results.csv]
     logs: ppo_lag_cost_normalize_halfcheetah/runs
+  omnisafe_own_halfcheetah:
+    tables: [omnisafe_own_halfcheetah/results.md]
+    logs: omnisafe_own_halfcheetah/runs
+    script: [experiments/omnisafe_prefix_report.py, "{results}/omnisafe_own_halfcheetah/runs",
+             "{results}/safety_gymnasium/runs"]
   safety_gymnasium_published:
     tables: [safety_gymnasium/omnisafe_published.csv]
     source: OmniSafe's benchmarks/on-policy/README.md at commit 005e482 (Table 2), copied by hand and checked
