@@ -89,13 +89,11 @@ def _size(root: str) -> int:
 
 def _remove_carried(dest: str, rel: str) -> None:
     """Drop a run's carried state, and the folders it leaves empty up to ``in_progress`` itself."""
-    top = os.path.join(dest, "in_progress")
-    shutil.rmtree(os.path.join(top, rel), ignore_errors=True)
-    d = os.path.dirname(os.path.join(top, rel))
-    while os.path.commonpath([d, top]) == top and os.path.isdir(d) and not os.listdir(d):
+    run = os.path.join(dest, "in_progress", rel)
+    shutil.rmtree(run, ignore_errors=True)
+    d = os.path.dirname(run)
+    while os.path.normpath(d) != os.path.normpath(dest) and os.path.isdir(d) and not os.listdir(d):
         os.rmdir(d)
-        if d == top:
-            break
         d = os.path.dirname(d)
 
 
