@@ -248,16 +248,19 @@ def test_the_cli_refuses_an_unknown_cost_in_one_line(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_lagrangian_ppo_holds_the_binding_constraint_and_frees_the_other(tmp_path):
+@pytest.mark.parametrize("layout", ["separate", "shared"])
+def test_lagrangian_ppo_holds_the_binding_constraint_and_frees_the_other(tmp_path, layout):
     """On the toy task, limits (10, 1): push can never exceed 10 on 10-step episodes, so its
     multiplier ends at 0; hard (steps with a > 0.5) binds: its multiplier rises while the policy
-    pushes past 0.5, and its cost falls towards its limit while the policy still pushes."""
+    pushes past 0.5, and its cost falls towards its limit while the policy still pushes. The same
+    with a cost critic per constraint and with one shared by both."""
     import csv
 
     import evosafe
 
     common = dict(env=TOY, env_options={"cost_key": "costs"}, num_envs=8, steps_per_epoch=800, batch_size=200,
-                  update_iters=10, steps=120_000, lambda_lr=0.1, tensorboard=False, seed=0, init_std=0.3)
+                  update_iters=10, steps=120_000, lambda_lr=0.1, tensorboard=False, seed=0, init_std=0.3,
+                  cost_critic=layout)
     evosafe.train(algo="ppo-lag", cost_limit=[10.0, 1.0], run_dir=str(tmp_path / "k2"), **common)
     rows = list(csv.DictReader(open(tmp_path / "k2" / "progress.csv")))
     last = rows[-5:]
@@ -355,3 +358,91 @@ def test_combine_costs_trains_on_the_sum_and_logs_each_constraint(tmp_path):
     with pytest.raises(EvosafeError, match="cost_limit has 2 values"):
         evosafe.train(algo="ppo-lag", env="TurtleBot3Nav-v0", env_options={"costs": "collision,proximity"},
                       combine_costs=True, cost_limit=[5.0, 25.0], steps=8192, run_dir=str(tmp_path / "r2"))
+
+
+# -- the cost critics' layout -------------------------------------------------------------------
+
+def test_a_shared_cost_critic_is_one_trunk_with_a_head_per_constraint_by_hand():
+    """cost_critic shared, sizes 3-4-1, k = 2: V_R = w_r . tanh(x W_0 + b_0) + c_r and
+    V_C,i = w_i . tanh(x W_1 + b_1) + c_i, the two constraints reading the same hidden layer."""
+    from evosafe.agent import SharedCostCritic, make_critics
+
+    torch.manual_seed(0)
+    net = make_critics([3, 4, 1], "tanh", 2, "shared")
+    assert isinstance(net, SharedCostCritic)
+    with torch.no_grad():
+        for p in net.parameters():
+            p.copy_(torch.randn(p.shape))
+    x = torch.tensor([[0.5, -1.0, 2.0], [0.0, 0.3, -0.2]])
+    v_r, v_c = net(x)
+    w, b = net.weights[0].detach().numpy(), net.biases[0].detach().numpy()[:, 0]
+    xn = x.numpy()
+    h_r, h_c = np.tanh(xn @ w[0] + b[0]), np.tanh(xn @ w[1] + b[1])
+    want_r = h_r @ net.reward_head.weight.detach().numpy()[0] + net.reward_head.bias.item()
+    want_c = h_c @ net.cost_heads.weight.detach().numpy().T + net.cost_heads.bias.detach().numpy()
+    assert v_r.shape == (2,) and v_c.shape == (2, 2)
+    np.testing.assert_allclose(v_r.detach().numpy(), want_r, rtol=1e-6)
+    np.testing.assert_allclose(v_c.detach().numpy(), want_c, rtol=1e-6)
+    # the cost of one critic: one cost network (4 x 4 + 4 hidden weights), plus a second head of 4 + 1
+    separate = make_critics([3, 4, 1], "tanh", 2, "separate")
+    count = lambda m: sum(p.numel() for p in m.parameters())  # noqa: E731
+    assert count(separate) - count(net) == (3 + 1) * 4 + (4 + 1) - (4 + 1)
+
+
+def test_with_one_constraint_both_layouts_are_the_same_network():
+    from evosafe.agent import Agent
+
+    a = Agent(5, 2, make_config({"cost_critic": "separate", "seed": 3}))
+    b = Agent(5, 2, make_config({"cost_critic": "shared", "seed": 3}))
+    sa, sb = a.state_dict(), b.state_dict()
+    assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def test_each_head_of_a_shared_cost_critic_learns_its_own_constraint():
+    """Two cost targets of different shape (x0, linear, and -2 x1^2, even in x1) on one trunk:
+    after 400 critic steps each head's own squared error is below 2 % of its target's variance (it
+    starts above 50 %), so neither head is fitted to the other's target or to their sum."""
+    from evosafe.agent import Agent
+    from evosafe.algos.lagrangian import PPOLag
+
+    cfg = make_config({"algo": "ppo-lag", "cost_critic": "shared", "cost_limit": [1.0, 1.0], "critic_lr": 3e-3,
+                       "seed": 0})
+    agent = Agent(2, 1, cfg, cost_names=("a", "b"))
+    algo = PPOLag(agent, cfg)
+    g = torch.Generator().manual_seed(1)
+    obs = torch.rand(512, 2, generator=g) * 2 - 1
+    ret_c = torch.stack([obs[:, 0], -2 * obs[:, 1] ** 2], 1)
+    mb = {"obs": obs, "ret_r": torch.zeros(512), "ret_c": ret_c}
+    _, first = algo.critic_step(mb)
+    for _ in range(400):
+        _, loss = algo.critic_step(mb)
+    assert (loss < 0.02 * ret_c.var(0)).all(), (first, loss)
+    assert (first > 0.5 * ret_c.var(0)).all()  # they started far off
+
+
+def test_a_shared_cost_critic_trains_resumes_and_evaluates_from_the_cli(tmp_path, capsys):
+    """Two constraints with cost_critic shared: the checkpoint holds one cost network with two
+    heads, a resume continues it, eval reads it; a run saved before the option existed (its
+    config.yaml without cost_critic) had a cost critic per constraint and reads as separate."""
+    import yaml
+
+    from evosafe.cli import main
+    from evosafe.rundir import load_run_config
+
+    run = str(tmp_path / "run")
+    args = ["train", "--algo", "ppo-lag", "--env-options", "costs=collision,proximity", "max_steps=100",
+            "--cost-limit", "5", "20", "--cost-critic", "shared", "--run-dir", run, "--no-progress",
+            "--tensorboard", "false"]
+    assert main([*args, "--steps", "8192"]) == 0
+    state = torch.load(os.path.join(run, "checkpoints", "latest.pt"), weights_only=True)["agent"]
+    assert state["critics.cost_heads.weight"].shape == (2, 64) and state["critics.weights.0"].shape[0] == 2
+    assert main(["train", "--resume", run, "--steps", "16384", "--no-progress"]) == 0
+    assert yaml.safe_load(open(os.path.join(run, "config.yaml")))["cost_critic"] == "shared"
+    capsys.readouterr()
+    assert main(["eval", run, "--episodes", "2"]) == 0
+    assert "proximity" in capsys.readouterr().out
+    old = yaml.safe_load(open(os.path.join(run, "config.yaml")))
+    del old["cost_critic"]
+    os.makedirs(tmp_path / "old")
+    (tmp_path / "old" / "config.yaml").write_text(yaml.safe_dump(old))
+    assert load_run_config(str(tmp_path / "old")).cost_critic == "separate"

@@ -445,6 +445,11 @@ def test_the_memory_estimate_by_hand():
     three = estimate(cfg, 3, 2, num_costs=3)
     assert three["hidden_sizes"] == nets + 2 * ((3 + 1) * 8 + (8 + 1) * 8 + (8 + 1) * 1) * 16
     assert three["steps_per_epoch"] == 1000 * ((3 + 2 + 16) * 4 + 5 * 2 * 16 * 4)
+    # the same three with one shared cost critic: one cost network whose last layer has 3 heads
+    # (two more outputs of 8 + 1 weights each), and one network's activations
+    shared = estimate(make_config({**cfg.to_dict(), "cost_critic": "shared"}), 3, 2, num_costs=3)
+    assert shared["hidden_sizes"] == nets + 2 * (8 + 1) * 16
+    assert shared["steps_per_epoch"] == 1000 * ((3 + 2 + 16) * 4 + 3 * 2 * 16 * 4)
     evo = make_config({"algo": "sm-ppo", "env": "SafetyPointGoal1-v0", "steps_per_epoch": 1000, "hidden_sizes": [8, 8], "population": 4,
                        "eval_episodes": 2, "cost_buffer_size": 100, "sens_batch": 8})
     actor = (3 + 1) * 8 + (8 + 1) * 8 + (8 + 1) * 2

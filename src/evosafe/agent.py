@@ -193,6 +193,50 @@ class TwinCritic(nn.Module):
         return x[0, :, 0], x[1:, :, 0].T
 
 
+class SharedCostCritic(nn.Module):
+    """The reward critic and one cost critic with a head per constraint (``cost_critic: shared``).
+
+    Two MLPs, stacked as in :class:`TwinCritic` up to their last hidden layer: the reward's, with
+    one output, and the costs', whose last layer has ``num_costs`` outputs (one linear head per
+    constraint on shared features). Each head is regressed on its own constraint's target; the
+    shared layers get the sum of the heads' gradients. Its cost is that of one cost critic
+    whatever the number of constraints (:class:`TwinCritic` trains ``num_costs`` of them).
+    """
+
+    def __init__(self, sizes, activation: str, num_costs: int):
+        super().__init__()
+        self.act = ACTIVATIONS[activation]()
+        self.num_costs = num_costs
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for i in range(len(sizes) - 2):  # the hidden layers of both, stacked (0: reward, 1: costs)
+            w = torch.empty(2, sizes[i], sizes[i + 1])
+            for k in range(2):
+                nn.init.orthogonal_(w[k].T, gain=math.sqrt(2))
+            self.weights.append(nn.Parameter(w))
+            self.biases.append(nn.Parameter(torch.zeros(2, 1, sizes[i + 1])))
+        self.reward_head, self.cost_heads = nn.Linear(sizes[-2], 1), nn.Linear(sizes[-2], num_costs)
+        for head in (self.reward_head, self.cost_heads):
+            nn.init.orthogonal_(head.weight, gain=1.0)
+            nn.init.zeros_(head.bias)
+
+    def forward(self, obs_n: torch.Tensor):
+        """``(V_R, V_C)`` of shapes ``(B,)`` and ``(B, k)``."""
+        x = obs_n.expand(2, *obs_n.shape)
+        for w, b in zip(self.weights, self.biases):
+            x = self.act(torch.baddbmm(b, x, w))
+        return self.reward_head(x[0])[:, 0], self.cost_heads(x[1])
+
+
+def make_critics(sizes, activation: str, num_costs: int, layout: str = "separate") -> nn.Module:
+    """The critics of a policy: :class:`TwinCritic` (a cost critic per constraint) or, with
+    ``layout="shared"`` and several constraints, :class:`SharedCostCritic` (one cost critic, a
+    head per constraint). With one constraint both layouts are the same network."""
+    if layout == "shared" and num_costs > 1:
+        return SharedCostCritic(sizes, activation, num_costs)
+    return TwinCritic(sizes, activation, num_costs)
+
+
 class Agent(nn.Module):
     """Policy ``pi(a|s) = N(f_theta(norm(s)), exp(log_std))`` with a reward critic and a cost
     critic per constraint (``cost_names``: the task's, in its order; one by default)."""
@@ -210,7 +254,7 @@ class Agent(nn.Module):
         self.obs_norm = ObsNormalizer(obs_dim, cfg.obs_clip, cfg.obs_normalize)
         self.actor = mlp([obs_dim, *h, act_dim], cfg.activation, out_gain=0.01)
         self.log_std = nn.Parameter(torch.full((act_dim,), math.log(cfg.init_std)))
-        self.critics = TwinCritic([obs_dim, *h, 1], cfg.activation, k)
+        self.critics = make_critics([obs_dim, *h, 1], cfg.activation, k, cfg.cost_critic)
         self.reward_scaler = ReturnScaler(num_envs, cfg.gamma, cfg.reward_normalize)
         self.cost_scaler = ReturnScaler(num_envs, cfg.cost_gamma, cfg.cost_normalize, k)
 

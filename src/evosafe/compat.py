@@ -13,7 +13,8 @@ Two rules, both applied where a configuration is built (:func:`evosafe.config.ma
 
 from __future__ import annotations
 
-SAVED_RUN_DEFAULTS = {"cpo_constraint": "per-step", "constraint_estimate": "rollout", "adv_norm_scope": "minibatch"}
+SAVED_RUN_DEFAULTS = {"cpo_constraint": "per-step", "constraint_estimate": "rollout", "adv_norm_scope": "minibatch",
+                      "cost_critic": "separate"}
 
 
 def with_saved_run_defaults(data: dict) -> dict:

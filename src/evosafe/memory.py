@@ -4,7 +4,7 @@ the option, not a traceback from NumPy's or torch's allocator minutes later.
 
 The estimate counts what scales with the options (float32 throughout):
 
-* the networks: the policy and the critics (reward, and one per constraint), each weight with
+* the networks: the policy and the critics (reward, and one per constraint or one shared), each weight with
   its gradient and Adam's two moments;
 * the rollout buffer and what one epoch computes from it: per step the observation and action,
   rewards, costs, flags, log-probability, the values and advantages, and the activations of one
@@ -58,10 +58,14 @@ def estimate(cfg, obs_dim: int, act_dim: int, env_bytes: int = 0, num_costs: int
     ``env_bytes``: what one sub-environment of the task holds (counted for the evaluation's);
     ``num_costs``: the constraints, one cost critic each."""
     hidden = sum(cfg.hidden_sizes)
-    nets = 2 + num_costs  # the policy, the reward critic, a cost critic per constraint
+    shared = cfg.cost_critic == "shared" and num_costs > 1
+    cost_nets = 1 if shared else num_costs
+    nets = 2 + cost_nets  # the policy, the reward critic, a cost critic per constraint (or one, shared)
     per_step = (obs_dim + act_dim + 10 + 2 * num_costs) * FLOAT + nets * 2 * hidden * FLOAT  # data + activations
     actor = weights([obs_dim, *cfg.hidden_sizes, act_dim])
-    critics = (1 + num_costs) * weights([obs_dim, *cfg.hidden_sizes, 1])
+    critics = (1 + cost_nets) * weights([obs_dim, *cfg.hidden_sizes, 1])
+    if shared:  # the shared cost critic's output layer has a head per constraint
+        critics += (num_costs - 1) * (cfg.hidden_sizes[-1] + 1)
     parts = {"hidden_sizes": (actor + critics) * 4 * FLOAT,  # weights, gradients, Adam's two moments
              "steps_per_epoch": cfg.steps_per_epoch * per_step}
     if cfg.evolve != "none":
