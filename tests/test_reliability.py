@@ -20,6 +20,7 @@ import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+import evosafe
 from evosafe import cli
 from evosafe.config import FIELDS, TrainConfig, make_config
 from evosafe.errors import EvosafeError, TrainingStopped
@@ -800,3 +801,55 @@ def test_a_custom_environment_that_fails_is_one_line(tmp_path, capsys, monkeypat
     code, err = call(argv, capsys)
     assert code == 2 and re.search(message, err) and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "r").exists()
+
+
+def _experiment(tmp_path):
+    exp = tmp_path / "exp.yaml"
+    exp.write_text("name: probe\nenv: TurtleBot3Nav-v0\nseeds: 1\nsteps: 768\n"
+                   "common: {num_envs: 2, steps_per_epoch: 256, batch_size: 64, tensorboard: false, "
+                   "env_options: {max_steps: 64}}\nalgorithms:\n  ppo: {}\n")
+    return str(exp)
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda run, exp, out: evosafe.train(steps=768, run_dir=out, overwrite="yes"), "overwrite must be True or False"),
+    (lambda run, exp, out: evosafe.train(steps=768, run_dir=out, progress=3), "progress must be True or False"),
+    (lambda run, exp, out: evosafe.train(steps=768, run_dir=out, echo=5), "echo must be a function"),
+    (lambda run, exp, out: evosafe.train(resume=5), "resume must be a path"),
+    (lambda run, exp, out: evosafe.train(resume=run, steps="x"), "steps must be a positive integer"),
+    (lambda run, exp, out: evosafe.evaluate(5), "run_dir must be a path"),
+    (lambda run, exp, out: evosafe.evaluate(run, deterministic="no"), "deterministic must be True or False"),
+    (lambda run, exp, out: evosafe.evaluate(run, env_options="x"), "env_options must be a mapping"),
+    (lambda run, exp, out: evosafe.load_policy(run, deterministic="x"), "deterministic must be True or False"),
+    (lambda run, exp, out: evosafe.load_policy(run, seed=-1), "seed must be an integer in"),
+    (lambda run, exp, out: evosafe.load_policy(run, seed="a"), "seed must be an integer in"),
+    (lambda run, exp, out: evosafe.sweep(exp, out, workers=True), "workers must be a positive integer"),
+    (lambda run, exp, out: evosafe.sweep(exp, out, workers="2"), "workers must be a positive integer"),
+    (lambda run, exp, out: evosafe.sweep(exp, out, echo=5), "echo must be a function"),
+    (lambda run, exp, out: evosafe.sweep(exp, out, steps="x"), "steps must be a positive integer"),
+    (lambda run, exp, out: evosafe.sweep(exp, 5), "out must be a path"),
+    (lambda run, exp, out: evosafe.sweep(exp, out, algos=[1]), "algos must be a name or a list of names"),
+    (lambda run, exp, out: evosafe.tune(exp, out, trials="3"), "trials must be a positive integer"),
+    (lambda run, exp, out: evosafe.plot(out, last_k="x"), "last_k must be a positive integer"),
+    (lambda run, exp, out: evosafe.plot(5), "exp_dir must be a path"),
+    (lambda run, exp, out: evosafe.make_env("TurtleBot3Nav-v0", seed="x"), "seed must be None, an integer in"),
+    (lambda run, exp, out: evosafe.make_env("TurtleBot3Nav-v0", num_envs=2, seed=[1]), "a list of 2 such integers"),
+])
+def test_the_python_functions_refuse_arguments_of_the_wrong_kind_before_writing(finished_run, tmp_path, call,
+                                                                               message):
+    """Each function's own arguments (not the run options, which config.py declares) are checked
+    against one declaration per name before anything is read or written: a string for a flag, a
+    bool for a count, a number for a function are one EvosafeError, and no folder is made."""
+    before = snapshot(finished_run)
+    out = str(tmp_path / "out")
+    with pytest.raises(EvosafeError, match=re.escape(message)):
+        call(str(finished_run), _experiment(tmp_path), out)
+    assert not os.path.exists(out) and snapshot(finished_run) == before
+
+
+def test_one_name_is_a_list_of_one_name(tmp_path):
+    """``algos="ppo"`` names the algorithm ppo, not the letters p, p and o."""
+    out = tmp_path / "out"
+    summary = evosafe.sweep(_experiment(tmp_path), str(out), algos="ppo", workers=1, echo=lambda _l: None)
+    assert summary["done"] == ["ppo/TurtleBot3Nav-v0/seed-0"]
+    assert "ppo" in evosafe.plot(str(out), algos="ppo")[0]

@@ -27,6 +27,52 @@ from .errors import EvosafeError
 
 MAX_EPISODES = 10_000  # evaluation episodes run side by side in one batched environment
 
+# The functions' own arguments (a run's options are declared in config.py), one declaration per
+# name, checked by _check before anything is read or written: the kind of value, in words.
+_ARGS = {
+    "run_dir": "path", "resume": "path", "experiment": "path", "exp_dir": "path", "out": "path",
+    "overwrite": "bool", "progress": "bool", "deterministic": "bool",
+    "echo": "callable",
+    "workers": "count", "trials": "count", "parallel_trials": "count", "seeds": "count", "last_k": "count",
+    "at_steps": "count", "steps": "count", "max_steps": "count",
+    "algos": "names", "envs": "names",
+    "env": "name", "baseline": "name", "address": "name",
+    "env_options": "mapping",
+    "seed": "seed",
+    "cpus_per_run": "positive",
+}
+_KIND_TEXT = {"path": "a path (a string)", "bool": "True or False", "callable": "a function", "count": "a positive integer",
+              "names": "a name or a list of names", "name": "a non-empty string", "mapping": "a mapping of option names "
+              "to values", "seed": f"an integer in [0, {2**31 - 1}]", "positive": "a positive number"}
+
+
+def _fits(kind: str, v) -> bool:
+    integer = isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+    return {"path": lambda: isinstance(v, (str, os.PathLike)) and os.fspath(v) != "",
+            "bool": lambda: isinstance(v, (bool, np.bool_)),
+            "callable": lambda: callable(v),
+            "count": lambda: integer and v >= 1,
+            "names": lambda: (isinstance(v, str) and v != "") or (isinstance(v, (list, tuple)) and len(v) > 0
+                                                                  and all(isinstance(x, str) and x for x in v)),
+            "name": lambda: isinstance(v, str) and v != "",
+            "mapping": lambda: isinstance(v, dict) and all(isinstance(k, str) for k in v),
+            "seed": lambda: integer and 0 <= v <= 2**31 - 1,
+            "positive": lambda: isinstance(v, (int, float, np.number)) and not isinstance(v, (bool, np.bool_))
+            and math.isfinite(v) and v > 0}[kind]()
+
+
+def _check(**args) -> None:
+    """Refuse, in one line, an argument of these functions that is not of its declared kind
+    (:data:`_ARGS`); None stands for "the default" wherever a function's default is None."""
+    for name, value in args.items():
+        if value is not None and not _fits(_ARGS[name], value):
+            raise EvosafeError(f"{name} must be {_KIND_TEXT[_ARGS[name]]}, got {value!r}")
+
+
+def _names(v):
+    """A name or a list of names as a list (``algos="ppo"`` is the one algorithm ppo)."""
+    return None if v is None else [v] if isinstance(v, str) else list(v)
+
 
 @dataclass
 class TrainResult:
@@ -89,6 +135,9 @@ def train(algo: str | None = None, env: str | None = None, steps: int | None = N
     """
     from .config import make_config
 
+    _check(resume=resume, overwrite=overwrite, progress=progress, echo=echo)  # config: _run_config's
+    if resume is not None:
+        _check(steps=steps)  # with a resume there is no configuration to check it
     say = echo or (lambda _msg: None)
     if resume is not None:
         extra = {k for k, v in {"algo": algo, "env": env, "seed": seed, "run_dir": run_dir}.items() if v is not None}
@@ -162,6 +211,7 @@ def load_policy(run_dir: str, deterministic: bool = True, seed: int = 0):
     """
     from .evaluation import load_agent
 
+    _check(run_dir=run_dir, deterministic=deterministic, seed=seed)
     agent, cfg = load_agent(run_dir)
     low, high = action_bounds(cfg)
     act = agent.policy(deterministic, seed)
@@ -223,6 +273,7 @@ def evaluate(run_dir: str, episodes: int = 10, env: str | None = None, env_optio
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= 2**31 - 1 - episodes:
         raise EvosafeError(f"seed must be an integer from 0 to {2**31 - 1 - episodes} (episode i is seeded seed + i), "
                            f"got {seed!r}")
+    _check(run_dir=run_dir, env=env, env_options=env_options, deterministic=deterministic)
     agent, cfg = load_agent(run_dir)
     env = env or cfg.env
     ret, cost, length = run_episodes(agent, env, cfg.env_options if env_options is None else env_options,
@@ -241,8 +292,9 @@ def sweep(experiment: str, out: str | None = None, *, workers: int | None = None
     from .experiments.spec import load_experiment
     from .experiments.sweep import run_sweep
 
-    exp = load_experiment(experiment, steps=steps, seeds=seeds, only_algos=None if algos is None else list(algos),
-                          only_envs=None if envs is None else list(envs))
+    _check(experiment=experiment, out=out, workers=workers, address=address, cpus_per_run=cpus_per_run, steps=steps,
+           seeds=seeds, algos=algos, envs=envs, echo=echo)
+    exp = load_experiment(experiment, steps=steps, seeds=seeds, only_algos=_names(algos), only_envs=_names(envs))
     out = out or os.path.join("runs", exp.name)
     return {**run_sweep(exp, out, make_backend(backend, workers, address, cpus_per_run), echo), "out": out}
 
@@ -254,9 +306,9 @@ def tune(experiment: str, out: str | None = None, *, trials: int | None = None, 
     ``{"complete", "failed", "out"}``."""
     from .experiments.tune import default_parallel_trials, load_tune, run_tune
 
+    _check(experiment=experiment, out=out, trials=trials, parallel_trials=parallel_trials, workers=workers,
+           address=address, cpus_per_run=cpus_per_run, echo=echo)
     spec = load_tune(experiment, trials=trials)
-    if parallel_trials is not None and (not isinstance(parallel_trials, int) or parallel_trials < 1):
-        raise EvosafeError(f"--parallel-trials must be >= 1, got {parallel_trials}")
     workers = workers or os.cpu_count() or 1
     runner = make_backend(backend, workers, address, cpus_per_run)
     k = parallel_trials or default_parallel_trials(workers, len(spec.experiment.seeds))
@@ -272,9 +324,10 @@ def plot(exp_dir: str, *, last_k: int | None = None, reference=None, out: str | 
     from .experiments.analysis import analyse
     from .experiments.tune import is_tune_dir, plot_tune
 
+    _check(exp_dir=exp_dir, last_k=last_k, out=out, algos=algos, baseline=baseline, at_steps=at_steps)
     if is_tune_dir(exp_dir):
         return plot_tune(exp_dir, out)
-    return analyse(exp_dir, last_k, reference, out, list(algos) if algos else None, baseline, at_steps)
+    return analyse(exp_dir, last_k, reference, out, _names(algos), baseline, at_steps)
 
 
 def make_backend(backend: str, workers: int | None, address: str | None = None, cpus_per_run: float = 1.0):
