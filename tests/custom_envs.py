@@ -84,7 +84,8 @@ class TwoCosts(gym.Env):
 
     ``layout``: how the costs are given: "dict" (info["costs"] a mapping), "seq" (info["costs"]
     a sequence), "keys" (info["push"], info["hard"]), "grow" (a sequence that gains an entry
-    at the second step), "nan" (``hard`` NaN at the third step)."""
+    at the second step), "nan" (``hard`` NaN at the third step), "badname" (a mapping whose key
+    ``push|x`` holds a table's separator)."""
 
     def __init__(self, max_steps=10, layout="dict"):
         self.observation_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
@@ -109,6 +110,8 @@ class TwoCosts(gym.Env):
             info = {"costs": [push, hard] + ([0.0] if self.t >= 2 else [])}
         elif self.layout == "nan":
             info = {"costs": [push, float("nan") if self.t == 3 else hard]}
+        elif self.layout == "badname":
+            info = {"costs": {"push|x": push, "hard": hard}}
         else:
             info = {"costs": [push, hard]}
         return obs, a, False, self.t >= self.max_steps, info

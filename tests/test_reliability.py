@@ -853,3 +853,66 @@ def test_one_name_is_a_list_of_one_name(tmp_path):
     summary = evosafe.sweep(_experiment(tmp_path), str(out), algos="ppo", workers=1, echo=lambda _l: None)
     assert summary["done"] == ["ppo/TurtleBot3Nav-v0/seed-0"]
     assert "ppo" in evosafe.plot(str(out), algos="ppo")[0]
+
+
+_GOOD = ("env: TurtleBot3Nav-v0\nseeds: 1\nsteps: 256\ncommon: {num_envs: 2, steps_per_epoch: 256, batch_size: 64, "
+         "tensorboard: false, env_options: {max_steps: 64}}\n")
+
+
+@pytest.mark.parametrize("doc, message", [
+    ('name: "p\\0q"\n' + _GOOD + "algorithms:\n  ppo: {}\n", "name 'p\\x00q' is not a plain name"),
+    ('name: " p"\n' + _GOOD + "algorithms:\n  ppo: {}\n", "name ' p' is not a plain name"),
+    ("name: p\n" + _GOOD + 'algorithms:\n  "pp\\0o": {algo: ppo}\n', "algorithm 'pp\\x00o' is not a plain name"),
+    ("name: p\n" + _GOOD + 'algorithms:\n  "a|b": {algo: ppo}\n', "algorithm 'a|b' is not a plain name"),
+    ("name: p\n" + _GOOD + 'algorithms:\n  "a,b": {algo: ppo}\n', "algorithm 'a,b' is not a plain name"),
+    ("name: p\n" + _GOOD + 'algorithms:\n  "a\\nb": {algo: ppo}\n', "algorithm 'a\\nb' is not a plain name"),
+    ("name: p\n" + _GOOD + 'algorithms:\n  "a\\\\b": {algo: ppo}\n', "is not a plain name"),
+    ("name: p\n" + _GOOD + "algorithms:\n  PPO: {algo: ppo}\n  ppo: {}\n", "'PPO' and 'ppo' would share one folder"),
+    ("name: p\n" + _GOOD + "algorithms:\n  configs: {algo: ppo}\n", "'configs' is a name the sweep folder uses"),
+    ("name: p\n" + _GOOD + "algorithms:\n  results.md: {algo: ppo}\n", "'results.md' is a name the sweep folder uses"),
+    ("name: p\n" + _GOOD.replace("env: TurtleBot3Nav-v0", 'envs: ["custom_envs:TwoCosts", "custom_envs_TwoCosts"]')
+     + "algorithms:\n  ppo: {}\n", "envs 'custom_envs:TwoCosts' and 'custom_envs_TwoCosts' would share one folder"),
+    ("name: p\n" + _GOOD.replace("env: TurtleBot3Nav-v0", 'env: "Turtle|Bot"') + "algorithms:\n  ppo: {}\n",
+     "'Turtle|Bot' is not an environment id"),
+])
+def test_names_that_are_not_safe_as_folders_or_table_cells_are_refused_before_anything_is_written(tmp_path, capsys,
+                                                                                                   doc, message):
+    """Every name of an experiment file becomes a folder, a column or a table cell: a NUL byte,
+    a newline, a separator of the tables, a name the sweep folder uses itself, two names that one
+    folder would hold on a case-insensitive file system or after ':' becomes '_' are one line."""
+    exp = tmp_path / "exp.yaml"
+    exp.write_text(doc)
+    code, err = call(["sweep", str(exp), "--out", str(tmp_path / "out"), "--workers", "1"], capsys)
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_constraint_name_that_is_not_a_plain_name_is_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.syspath_prepend(os.path.dirname(__file__))
+    code, err = call(["train", "--env", "custom_envs:TwoCosts", "--env-options", "layout=badname", "cost_key=costs",
+                      "--steps", "256", "--run-dir", str(tmp_path / "r"), "--no-progress"], capsys)
+    assert code == 2 and "constraint 'push|x' is not a plain name" in err and "cost_names" in err, err
+    assert not (tmp_path / "r").exists()
+    code, err = call(["train", "--env", "custom_envs:TwoCosts", "--env-options", "cost_key=costs",
+                      "cost_names=a b,c", "--steps", "256", "--run-dir", str(tmp_path / "r"), "--no-progress"], capsys)
+    assert code == 2 and "'a b' is not a plain name" in err, err
+
+
+def test_a_plain_name_round_trips_and_a_hand_made_folder_that_is_not_is_refused_by_plot(tmp_path, capsys):
+    """An algorithm named with every character a plain name may hold is its folder, its cell in
+    results.csv (read back by a CSV reader) and in the Markdown table; a folder made by hand
+    whose name holds a table's separator is refused by plot in one line, not written as a
+    broken table."""
+    import csv
+
+    exp = tmp_path / "exp.yaml"
+    exp.write_text("name: p\n" + _GOOD + "algorithms:\n  Ppo.v2_a+b-1: {algo: ppo}\n")
+    out = tmp_path / "out"
+    code, _ = call(["sweep", str(exp), "--out", str(out), "--workers", "1", "--plot"], capsys)
+    assert code == 0 and (out / "Ppo.v2_a+b-1" / "TurtleBot3Nav-v0" / "seed-0" / "progress.csv").exists()
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert [r["algorithm"] for r in rows] == ["Ppo.v2_a+b-1"]
+    assert "| Ppo.v2_a+b-1 |" in (out / "results.md").read_text()
+    shutil.copytree(out / "Ppo.v2_a+b-1", out / "a|b")
+    code, err = call(["plot", str(out)], capsys)
+    assert code == 2 and "algorithm (the folder's name) 'a|b' is not a plain name" in err, err

@@ -20,6 +20,7 @@ import yaml
 
 from .compat import legacy_aliases, with_saved_run_defaults
 from .errors import EvosafeError
+from .names import check_env_id
 
 
 def option(default, help, *, above=None, at_least=None, at_most=None, below=None, choices=None, noun=None,
@@ -258,6 +259,7 @@ class TrainConfig(*reversed(SECTIONS.values())):  # reversed: a dataclass lists 
                     raise EvosafeError(f"unknown {f.metadata['noun']} {v!r}; choose one of {', '.join(f.metadata['choices'])}")
                 raise EvosafeError(f"{f.name} must be {limit_text(f.metadata)}, got {v!r}")
             setattr(self, f.name, v)
+        check_env_id(self.env)
         if self.steps_per_epoch % self.num_envs:
             raise EvosafeError(
                 f"steps_per_epoch ({self.steps_per_epoch}) must be a multiple of num_envs ({self.num_envs})"

@@ -47,6 +47,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..errors import EvosafeError
+from ..names import check_name
 from .base import VecEnv, mujoco_bytes
 
 _COST = "evosafe_cost"  # the private info key the cost travels under through the vector env
@@ -219,6 +220,12 @@ class _WithCost:
                             raise EvosafeError(f"{self._name}: cost_names names {len(given)} costs but the step's "
                                                f"cost vector has {len(costs)}")
                         self.cost_names = tuple(given or names or [f"cost{j}" for j in range(len(costs))])
+                        for n in self.cost_names:  # each becomes a column and a table cell
+                            try:
+                                check_name(n, "constraint", folder=False)
+                            except EvosafeError as e:
+                                raise EvosafeError(f"{self._name}: {e} (name them with the env option cost_names)") \
+                                    from None
                         self._seen_names = names
                     elif len(costs) != len(self.cost_names) or (names is not None and names != self._seen_names):
                         raise EvosafeError(f"{self._name}: the cost vector changed: {len(self.cost_names)} costs "
@@ -296,7 +303,7 @@ class GymVecEnv(VecEnv):
             if (not isinstance(cost_names, (list, tuple)) or not all(isinstance(n, str) and n for n in cost_names)
                     or len(set(cost_names)) != len(cost_names)):
                 raise EvosafeError(f"{env_id}: cost_names must be distinct names separated by commas, got {cost_names!r}")
-            cost_names = list(cost_names)
+            cost_names = [check_name(n, f"{env_id}: cost_names:", folder=False) for n in cost_names]
         backend = options.pop("vector_backend", "sync")
         flatten = options.pop("flatten_obs", True)
         name = _describe(env_id, {**options, **({"cost_key": cost_key} if cost_key != "cost" else {})})

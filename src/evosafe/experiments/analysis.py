@@ -45,6 +45,7 @@ import yaml
 from .. import checkpoint as ckpt
 from ..errors import EvosafeError
 from ..logging import read_rows
+from ..names import check_env_id, check_name
 
 
 def _seed_of(dirpath: str):
@@ -87,6 +88,14 @@ def find_runs(root: str) -> list[dict]:
             elif isinstance(cost_limit, (int, float)):
                 limits = {n: float(cost_limit) for n in names}
             cost_limit = None
+        try:  # each becomes a table cell, a column of constraints.csv and a figure's label
+            check_name(algo, "algorithm (the folder's name)", folder=False)
+            if env:
+                check_env_id(env)
+            for n in names:
+                check_name(n, "constraint", folder=False)
+        except EvosafeError as e:
+            raise EvosafeError(f"{dirpath}: {e}") from None
         runs.append({"dir": dirpath, "algo": algo, "env": env, "rows": rows, "cost_limit": cost_limit,
                      "seed": _seed_of(dirpath), "provenance": prov, "constraints": names, "limits": limits})
     seed_key = lambda r: (r["seed"] is None, r["seed"] if r["seed"] is not None else 0, r["dir"])  # noqa: E731

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from ..config import FIELDS, load_yaml, make_config
 from ..envs import env_dirname, make_env
 from ..errors import EvosafeError
+from ..names import check_distinct, check_env_id, check_name
 
 KEYS = {"name", "env", "envs", "seeds", "steps", "common", "algorithms", "analysis", "description", "search", "tune"}
 
@@ -82,6 +83,14 @@ def check_analysis(path: str, analysis: dict) -> None:
         raise EvosafeError(f"{path}: analysis: reference_point must be {ANALYSIS_KEYS['reference_point']}, got {ref!r}")
 
 
+def _named(path, check, value, what, **kw):
+    """A check of :mod:`evosafe.names`, its refusal prefixed with the file's path."""
+    try:
+        return check(value, what, **kw)
+    except EvosafeError as e:
+        raise EvosafeError(f"{path}: {e}") from None
+
+
 def load_experiment(path: str, steps: int | None = None, seeds: int | None = None, only_algos=None,
                     only_envs=None) -> Experiment:
     """Read and validate an experiment file (its ``analysis:`` section too); ``steps`` / ``seeds``
@@ -103,11 +112,15 @@ def load_experiment(path: str, steps: int | None = None, seeds: int | None = Non
     if unknown:
         raise EvosafeError(f"{path}: unknown experiment key(s) {', '.join(sorted(unknown))}; valid: {', '.join(sorted(KEYS))}")
     name = data.get("name") or os.path.splitext(os.path.basename(path))[0]
-    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
-        raise EvosafeError(f"{path}: name must be a plain folder name, got {name!r}")
+    _named(path, check_name, name, "name", folder=False)
     envs = data.get("envs") or ([data["env"]] if "env" in data else None)
     if not isinstance(envs, list) or not envs or not all(isinstance(e, str) and e for e in envs):
         raise EvosafeError(f"{path}: give env: ID or envs: [ID, ...]")
+    for e in envs:
+        _named(path, check_env_id, e, "env")
+    _named(path, check_distinct, envs, "envs", key=lambda e: env_dirname(e).lower())
+    if len(set(envs)) != len(envs):
+        raise EvosafeError(f"{path}: envs names an environment twice")
     seeds = data.get("seeds", 1)
     if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds > 0:
         seeds = list(range(seeds))
@@ -123,8 +136,8 @@ def load_experiment(path: str, steps: int | None = None, seeds: int | None = Non
     for k, v in algorithms.items():
         if v is not None and not isinstance(v, dict):
             raise EvosafeError(f"{path}: algorithms: {k} must map option names to values ({{}} for none), got {v!r}")
-        if not isinstance(k, str) or not k or "/" in k or k.startswith("."):
-            raise EvosafeError(f"{path}: algorithms: {k!r} is not a plain name")
+        _named(path, check_name, k, "algorithm")
+    _named(path, check_distinct, list(algorithms), "algorithms")
     algorithms = {str(k): dict(v or {}) for k, v in algorithms.items()}
     for key in ("common", "analysis"):
         if data.get(key) is not None and not isinstance(data.get(key), dict):
