@@ -916,3 +916,60 @@ def test_a_plain_name_round_trips_and_a_hand_made_folder_that_is_not_is_refused_
     shutil.copytree(out / "Ppo.v2_a+b-1", out / "a|b")
     code, err = call(["plot", str(out)], capsys)
     assert code == 2 and "algorithm (the folder's name) 'a|b' is not a plain name" in err, err
+
+
+def test_a_full_disk_at_a_checkpoint_or_a_tensorboard_write_is_one_line_and_the_run_resumes(finished_run, tmp_path,
+                                                                                            capsys, monkeypatch):
+    """A checkpoint is serialised in memory and written as bytes, so a full disk is our write's
+    OSError (one line), not torch's zip writer's RuntimeError; the last good checkpoint stays and
+    the run resumes. TensorBoard's writer thread keeps its failed write for the training thread,
+    which reports it in one line; the thread's own traceback of the same error is not printed."""
+    import builtins
+    import errno
+
+    from evosafe import checkpoint as ckpt
+
+    class FullFile:
+        def __init__(self, fh):
+            self.fh, self.n = fh, 0
+
+        def write(self, b):
+            self.n += len(b)
+            if self.n > 64:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return self.fh.write(b)
+
+        def __getattr__(self, name):
+            return getattr(self.fh, name)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.fh.close()
+
+    run = fresh(finished_run, tmp_path)
+    good = (run / "checkpoints" / "latest.pt").read_bytes()
+    monkeypatch.setattr(ckpt, "open", lambda *a, **k: FullFile(builtins.open(*a, **k)), raising=False)
+    code, err = call(["train", "--resume", str(run), "--steps", "1024", "--no-progress"], capsys)
+    assert code == 2 and "No space left on device" in err and len(err.strip().splitlines()) == 1, err
+    assert (run / "checkpoints" / "latest.pt").read_bytes() == good
+    assert not [p for p in run.rglob("*") if ".tmp-" in p.name]
+    monkeypatch.undo()
+    assert call(["train", "--resume", str(run), "--steps", "1024", "--no-progress"], capsys)[0] == 0
+    assert ckpt.load(str(run / "checkpoints" / "latest.pt"))["total_steps"] == 1024
+
+    # TensorBoard in a process of its own, so that Python's own report of a thread's error (not
+    # pytest's) is what would print the writer thread's traceback
+    code = ("import errno, sys\n"
+            "from tensorboard.summary.writer import record_writer\n"
+            "def full(self, data):\n    raise OSError(errno.ENOSPC, 'No space left on device')\n"
+            "record_writer.RecordWriter.write = full\n"
+            "from evosafe.cli import main\n"
+            "sys.exit(main(sys.argv[1:]))\n")
+    tb_run = tmp_path / "tb-run"
+    r = subprocess.run([sys.executable, "-c", code, "train", "--steps", "512", "--run-dir", str(tb_run), "--no-progress",
+                        *TINY, "--tensorboard", "true"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "cannot write TensorBoard events in" in r.stderr, r.stderr
+    assert "No space left on device" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -1,7 +1,7 @@
 """One checkpoint format for every algorithm: atomic writes, loads that never run code.
 
-A checkpoint is a dict of tensors, numbers, strings, lists and dicts written with ``torch.save``
-to a temporary file in the same directory, flushed to disk, then renamed over the old one, so a
+A checkpoint is a dict of tensors, numbers, strings, lists and dicts serialised with ``torch.save``
+(in memory, so that a full disk is an OSError of our own write) to a temporary file in the same directory, flushed to disk, then renamed over the old one, so a
 kill at any moment leaves either the previous or the new checkpoint, never a broken one. Loading
 uses ``torch.load(weights_only=True)``, whose unpickler accepts only those plain types: a file
 crafted to execute code is refused. torch is imported inside the functions that use it: a command
@@ -10,6 +10,7 @@ that only needs the paths and atomic writes here (and refuses a wrong path) does
 
 from __future__ import annotations
 
+import io
 import os
 import pickle
 import warnings
@@ -125,7 +126,12 @@ def save(path: str, state: dict) -> None:
         raise EvosafeError(f"cannot write {path}: {e.strerror or e}") from None
     import torch
 
-    _replace_atomically(path, lambda fh: torch.save(state, fh))
+    # Serialised in memory first (a checkpoint is small): torch's zip writer turns a failed write
+    # (a full disk) into its own RuntimeError; a plain write of the bytes fails as an OSError,
+    # which _replace_atomically reports in one line.
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    atomic_write_bytes(path, buf.getbuffer())
 
 
 def load(path: str) -> dict:

@@ -8,9 +8,11 @@ import io
 import math
 import os
 import sys
+import threading
 import time
 
 from .checkpoint import atomic_write_text
+from .errors import EvosafeError
 
 
 # Columns renamed since they were first written (old name -> new name). Old files are read under
@@ -25,7 +27,6 @@ def read_rows(path: str) -> list[dict]:
     A last row cut short (no line end: its write was stopped, by a full disk or a kill) is left
     out with a warning, as a resume rewrites it. Columns of :data:`RENAMED_COLUMNS` are read under
     their new names. A ``.gz`` path is read through gzip (the committed logs of published runs)."""
-    from .errors import EvosafeError
 
     try:
         if path.endswith(".gz"):  # a committed log, compressed
@@ -126,19 +127,55 @@ def _fmt(v):
 
 
 class TensorBoard:
+    """The scalars of each epoch as TensorBoard events in ``log_dir``. A write that fails (a full
+    disk) is one :class:`EvosafeError` naming the folder, raised in the training thread."""
+
     def __init__(self, log_dir: str, purge_step: int | None):
         from torch.utils.tensorboard import SummaryWriter
 
-        self.writer = SummaryWriter(log_dir=log_dir, purge_step=purge_step)
+        _quiet_event_writer_threads()
+        self.log_dir = log_dir
+        self.writer = self._do(lambda: SummaryWriter(log_dir=log_dir, purge_step=purge_step))
+
+    def _do(self, fn):
+        try:
+            return fn()
+        except OSError as e:
+            raise EvosafeError(f"cannot write TensorBoard events in {self.log_dir}: {e.strerror or e}") from None
 
     def write(self, row: dict, step: int) -> None:
-        for k, v in row.items():
-            if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
-                self.writer.add_scalar(k, v, step)
-        self.writer.flush()
+        def add():
+            for k, v in row.items():
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+                    self.writer.add_scalar(k, v, step)
+            self.writer.flush()
+
+        self._do(add)
 
     def close(self) -> None:
-        self.writer.close()
+        self._do(self.writer.close)
+
+
+_HOOKED = False
+
+
+def _quiet_event_writer_threads() -> None:
+    """TensorBoard writes its events from a thread of its own; when a write fails (a full disk)
+    the thread keeps the error for the training thread, which raises it at its next write
+    (:class:`TensorBoard` makes it one line), and then re-raises it itself, which Python prints
+    as a traceback. That second report of the same error is left out."""
+    global _HOOKED
+    if _HOOKED:
+        return
+    previous = threading.excepthook
+
+    def hook(args):
+        if type(args.thread).__name__ == "_AsyncWriterThread" and isinstance(args.exc_value, OSError):
+            return
+        previous(args)
+
+    threading.excepthook = hook
+    _HOOKED = True
 
 
 class ProgressBar:
