@@ -42,7 +42,7 @@ case "$1" in
     "$PY" "$ROOT/experiments/carry_runs.py" "$runs" "$results" --restore
     echo "training code: ${sha:0:12} ($wt); sweep driver: $(git -C "$ROOT" rev-parse --short=12 HEAD)"
     cd "$wt"
-    PYTHONPATH="$wt/src" exec "$PY" -c "import sys; sys.path.insert(0, sys.argv.pop(1)); from evosafe.cli import main; sys.exit(main())" \
+    PYTHONPATH="$wt/src" exec "$PY" -c "import sys; sys.path.insert(0, sys.argv.pop(1)); from evosafe.cli import console; console()" \
       "$ROOT/src" sweep "$exp" --out "$runs" --workers "$workers" "$@"
     ;;
   save)

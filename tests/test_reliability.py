@@ -973,3 +973,23 @@ def test_a_full_disk_at_a_checkpoint_or_a_tensorboard_write_is_one_line_and_the_
     assert r.returncode == 2 and "cannot write TensorBoard events in" in r.stderr, r.stderr
     assert "No space left on device" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_a_second_ctrl_c_while_the_command_exits_is_quiet(tmp_path):
+    """The first Ctrl-C is handled (one line, exit 130); a second one while the interpreter
+    shuts down (here sent from an exit handler, where two quick Ctrl-C land) leaves at once with
+    the same status instead of printing a KeyboardInterrupt traceback from the exit handlers."""
+    code = ("import atexit, os, signal, sys, time\n"
+            "def second_ctrl_c():\n    os.kill(os.getpid(), signal.SIGINT)\n    time.sleep(1)\n"
+            "atexit.register(second_ctrl_c)\n"
+            "import evosafe.trainer\n"
+            "def interrupted(self, *a, **k):\n    raise KeyboardInterrupt\n"
+            "evosafe.trainer.Trainer.train = interrupted\n"
+            "from evosafe import cli\n"
+            "sys.argv = ['evosafe', *sys.argv[1:]]\n"
+            "cli.console()\n")
+    r = subprocess.run([sys.executable, "-c", code, "train", "--run-dir", str(tmp_path / "r"), "--no-progress", *TINY],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 130, (r.returncode, r.stderr)
+    assert r.stderr.strip().splitlines() == ["evosafe: interrupted before the run's first checkpoint, so there is "
+                                             "nothing to resume (start it again with --overwrite)"], r.stderr

@@ -432,6 +432,24 @@ def _terminate(signum, frame):
     raise KeyboardInterrupt  # SIGTERM (a scheduler, `kill`, a sweep ending) is handled like Ctrl-C
 
 
+def _exit_at_once(signum, frame):
+    """A second Ctrl-C (or SIGTERM) once the first is being handled: leave now, quietly. Nothing
+    is lost: every file is written atomically, and the run resumes from its last checkpoint."""
+    os._exit(130)
+
+
+_PROCESS_ENTRY = False  # main() is the process's command (console(), ``python -m evosafe.cli``)
+
+
+def console() -> None:
+    """The ``evosafe`` command: :func:`main`, then exit with its status. After an interrupt a
+    second one exits at once, also while the interpreter shuts down (its exit handlers would
+    otherwise print a KeyboardInterrupt traceback)."""
+    global _PROCESS_ENTRY
+    _PROCESS_ENTRY = True
+    sys.exit(main())
+
+
 def _interrupted(e: BaseException) -> bool:
     """Whether ``e`` is an interrupt or an error raised because of one. A SIGTERM or Ctrl-C that
     lands while a compiled kernel runs (numba's ray caster) surfaces as ``SystemError: ...
@@ -464,6 +482,8 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _terminate)
+    previous_int = signal.getsignal(signal.SIGINT)
+    leaving = False
     try:
         return args.func(args)
     except EvosafeError as e:
@@ -486,6 +506,9 @@ def main(argv=None) -> int:
     except (KeyboardInterrupt, SystemError) as e:
         if not _interrupted(e):
             raise
+        signal.signal(signal.SIGINT, _exit_at_once)
+        signal.signal(signal.SIGTERM, _exit_at_once)
+        leaving = _PROCESS_ENTRY  # the process ends after this: keep the handlers to its end
         run = getattr(args, "resume", None) or getattr(args, "run_dir", None)
         hint = ""
         if args.command == "train" and run:
@@ -497,8 +520,11 @@ def main(argv=None) -> int:
         print(f"evosafe: interrupted{hint}", file=sys.stderr)
         return 130
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if not leaving:
+            signal.signal(signal.SIGTERM, previous)
+            if previous_int is not None:
+                signal.signal(signal.SIGINT, previous_int)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console()
