@@ -48,6 +48,10 @@ CASES = {
     "sm-ppo-resumed": {"algo": "sm-ppo", **EVO, "resume": True},
 }
 TIMING = ("Time/", "wall_time", "Evo/Time")
+# diagnostics added after these fingerprints were first taken: they describe the update (how many
+# ratios were clipped, how well the critics predicted) and change no trained number, so a
+# fingerprint taken before they existed still compares (their values are checked by tests)
+ADDED = ("Train/ClipFraction", "Value/ExplainedVariance")
 SKIP = {"added"}  # the cost buffer's count of states ever added: a log figure, dropped in issue #15
 
 
@@ -75,7 +79,7 @@ def digest_csv(path: str) -> str:
         return "-"
     with open(path, newline="", encoding="utf-8") as fh:
         rows = list(csv.reader(fh))
-    keep = [i for i, name in enumerate(rows[0]) if not name.startswith(TIMING)]
+    keep = [i for i, name in enumerate(rows[0]) if not name.startswith(TIMING + ADDED)]
     out = io.StringIO()
     for row in rows[1:]:  # values only: a renamed column keeps its fingerprint
         out.write(",".join(row[i] for i in keep) + "\n")

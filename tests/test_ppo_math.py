@@ -137,3 +137,33 @@ def test_running_mean_std_one_row_path_is_the_batch_formula_bit_for_bit():
         m2 = var * count + b_var * 1 + delta**2 * (count * 1 / tot)
         mean, var, count = mean + delta * (1 / tot), m2 / tot, tot
         assert np.array_equal(fast.mean.numpy(), mean) and np.array_equal(fast.var.numpy(), var)
+
+
+def test_explained_variance_by_hand():
+    """values (1, 2, 3), targets (1, 2, 4): Var(targets) = 14/9, Var(targets - values) = 2/9,
+    so 1 - (2/9) / (14/9) = 6/7; a perfect critic 1; targets that do not vary: NaN."""
+    from evosafe.trainer import explained_variance
+
+    assert explained_variance(torch.tensor([1.0, 2.0, 3.0]), torch.tensor([1.0, 2.0, 4.0])) == pytest.approx(6 / 7)
+    assert explained_variance(torch.tensor([1.0, 2.0, 4.0]), torch.tensor([1.0, 2.0, 4.0])) == 1.0
+    assert explained_variance(torch.tensor([3.0, 3.0, 3.0]), torch.tensor([1.0, 2.0, 4.0])) == pytest.approx(0.0)
+    assert math.isnan(explained_variance(torch.tensor([0.5, 0.1]), torch.zeros(2)))
+
+
+def test_clip_fraction_is_the_share_of_ratios_outside_the_clip_range():
+    """Ratios (1.0, 1.1, 1.3, 0.7, 0.85, 1.25) against clip 0.2: 1.3, 0.7 and 1.25 are outside
+    [0.8, 1.2], a share of 3/6."""
+    from evosafe.agent import Agent
+    from evosafe.algos.ppo import PPO
+    from evosafe.config import make_config
+
+    cfg = make_config({"algo": "ppo", "clip": 0.2})
+    agent = Agent(3, 2, cfg)
+    algo = PPO(agent, cfg)
+    obs, actions = torch.randn(6, 3), torch.randn(6, 2)
+    ratios = torch.tensor([1.0, 1.1, 1.3, 0.7, 0.85, 1.25])
+    with torch.no_grad():
+        logp = agent.log_prob(obs, actions)
+    mb = {"obs": obs, "actions": actions, "logp": logp - torch.log(ratios), "adv_r": torch.randn(6)}
+    _, _, clip_fraction = algo.actor_loss(mb)
+    assert clip_fraction.item() == pytest.approx(0.5)

@@ -39,7 +39,7 @@ def torch_grads(algo, mb):
     """The torch backend's gradient of one minibatch step (before clipping), by autograd."""
     algo.opt.zero_grad(set_to_none=True)
     closs, _, _ = algo.critic_loss(mb)
-    aloss, _ = algo.actor_loss(mb)
+    aloss = algo.actor_loss(mb)[0]
     (closs + aloss).backward()
     with torch.no_grad():
         torch._foreach_add_([p.grad for p in algo.critic_params], algo.critic_params, alpha=2 * algo.cfg.critic_norm_coef)
@@ -60,8 +60,8 @@ def test_gradients_equal_autograds(algo, opts):
         # float32 rounding of sums over the minibatch: errors relative to the array's scale
         assert np.abs(got - want.numpy()).max() <= 2e-5 * np.abs(want.numpy()).max(), (got, want)
     closs, lr, lc = a.critic_loss(mb)
-    aloss, ent = a.actor_loss(mb)
-    assert np.allclose(losses, [aloss.item(), lr.item(), lc.item(), ent.item()], rtol=1e-5, atol=1e-6)
+    aloss, ent, clipped = a.actor_loss(mb)
+    assert np.allclose(losses, [aloss.item(), lr.item(), lc.item(), ent.item(), clipped.item()], rtol=1e-5, atol=1e-6)
     # the gradients really differ from zero and the clip is active on some samples: not a trivial check
     ratio = torch.exp(agent.log_prob(mb["obs"], mb["actions"]) - mb["logp"])
     assert ((ratio < 0.8) | (ratio > 1.2)).any() and ((ratio > 0.8) & (ratio < 1.2)).any()

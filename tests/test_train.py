@@ -88,7 +88,8 @@ def test_ppo_beats_random_policy_on_turtlebot3(tmp_path):
 
 
 def test_progress_csv_tensorboard_and_config(tmp_path):
-    t = new_trainer(tmp_path, steps=256 * 3, tensorboard=True, env_options={"max_steps": 50})
+    t = new_trainer(tmp_path, steps=256 * 3, tensorboard=True, env_options={"max_steps": 50}, update_iters=20,
+                    actor_lr=0.003)
     t.train(progress=False)
     run = tmp_path / "run"
     rows = list(csv.DictReader(open(run / "progress.csv")))
@@ -101,6 +102,11 @@ def test_progress_csv_tensorboard_and_config(tmp_path):
         assert float(r["Time/FPS"]) == pytest.approx(256 / float(r["Time/Epoch"]), rel=1e-3)
     assert float(rows[-1]["Time/Total"]) == pytest.approx(sum(float(r["Time/Epoch"]) for r in rows), rel=1e-3)
     assert float(rows[-1]["Metrics/EpLen"]) == 50.0
+    for r in rows:  # the diagnostics PPO's users expect: a share, and explained variances <= 1
+        assert 0.0 <= float(r["Train/ClipFraction"]) <= 1.0
+        assert float(r["Value/ExplainedVariance/reward"]) <= 1.0
+        assert "Value/ExplainedVariance/cost" in r
+    assert any(float(r["Train/ClipFraction"]) > 0 for r in rows)  # 20 passes at lr 3e-3 move some ratios past 0.2
     assert any(f.startswith("events.out.tfevents") for f in os.listdir(run / "tb"))
     cfg = open(run / "config.yaml").read()
     assert "steps_per_epoch: 256" in cfg and "max_steps: 50" in cfg

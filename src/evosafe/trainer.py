@@ -85,6 +85,16 @@ def check_constraints(cfg: TrainConfig, cost_names) -> None:
                                "cpo_solver closed-form (the k-constraint dual)")
 
 
+def explained_variance(values, returns) -> float:
+    """``1 - Var(returns - values) / Var(returns)``: 1 when the critic predicts its targets, 0
+    when it does no better than their mean, negative when worse; NaN when the targets do not
+    vary (a cost critic before any cost was seen). Variances over the epoch's samples."""
+    var = float(returns.double().var(unbiased=False))
+    if var == 0.0:
+        return float("nan")
+    return 1.0 - float((returns.double() - values.double()).var(unbiased=False)) / var
+
+
 class Trainer:
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
@@ -283,6 +293,19 @@ class Trainer:
         self.evolution_log.write(gen.row())
         return gen
 
+    def explained_variance_columns(self, data) -> dict:
+        """``Value/ExplainedVariance/reward`` and ``.../cost``: how much of the variance of each
+        critic's GAE targets its values at rollout time explain (:func:`explained_variance`);
+        with several constraints each one's (``.../cost/<name>``), the plain column that of
+        their sums."""
+        row = {"Value/ExplainedVariance/reward": explained_variance(data["values_r"], data["ret_r"])}
+        v, ret = data["values_c"], data["ret_c"]
+        if v.ndim == 1:
+            return {**row, "Value/ExplainedVariance/cost": explained_variance(v, ret)}
+        row["Value/ExplainedVariance/cost"] = explained_variance(v.sum(1), ret.sum(1))
+        return {**row, **{f"Value/ExplainedVariance/cost/{n}": explained_variance(v[:, j], ret[:, j])
+                          for j, n in enumerate(self.cost_names)}}
+
     def cost_value_columns(self, values_c) -> dict:
         """``Value/cost``: the mean cost value (with several constraints their sum, and one
         column per constraint, ``Value/cost/<name>``)."""
@@ -328,6 +351,7 @@ class Trainer:
             "Value/reward": float(data["values_r"].mean()),
             **self.cost_value_columns(data["values_c"]),
             "Value/Adv": float(data["adv_r"].mean()),
+            **self.explained_variance_columns(data),
             "Time/Rollout": t1 - t0,
             "Time/Update": t2 - t1,
             "Time/Epoch": t2 - t0,

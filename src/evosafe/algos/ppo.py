@@ -111,7 +111,8 @@ class PPO:
         return loss_r + loss_c, loss_r, loss_c
 
     def actor_loss(self, mb):
-        """Clipped surrogate on :meth:`policy_advantage`, minus the entropy bonus."""
+        """Clipped surrogate on :meth:`policy_advantage`, minus the entropy bonus; with the
+        entropy and the clip fraction (the share of samples whose ratio left [1 - clip, 1 + clip])."""
         cfg = self.cfg
         adv_r = mb["adv_r"]
         adv_c = mb["adv_c"] if self.uses_cost_advantage else None
@@ -119,9 +120,10 @@ class PPO:
             adv_r = standardize(adv_r)
             adv_c = standardize(adv_c) if adv_c is not None else None
         logp = self.agent.log_prob(mb["obs"], mb["actions"])
-        loss, _ = clipped_surrogate(logp, mb["logp"], self.policy_advantage(adv_r, adv_c), cfg.clip)
+        loss, ratio = clipped_surrogate(logp, mb["logp"], self.policy_advantage(adv_r, adv_c), cfg.clip)
         entropy = self.agent.entropy()
-        return loss - cfg.entropy_coef * entropy, entropy
+        clip_fraction = ((ratio.detach() - 1.0).abs() > cfg.clip).float().mean()
+        return loss - cfg.entropy_coef * entropy, entropy, clip_fraction
 
     def step(self, loss, actor: bool, critic: bool) -> None:
         """One Adam step on ``loss`` for the chosen networks: critic L2 penalty, per-network clip."""
@@ -166,7 +168,7 @@ class PPO:
         """
         cfg = self.cfg
         k = self.agent.num_costs
-        sums = torch.zeros(3 + k)  # actor loss, reward critic, entropy, then each cost critic
+        sums = torch.zeros(4 + k)  # actor loss, reward critic, entropy, clip fraction, then each cost critic
         count = 0
         kl, stop_iter = 0.0, cfg.update_iters
         keys = self.BATCH_KEYS if self.uses_cost_advantage else tuple(k for k in self.BATCH_KEYS if k != "adv_c")
@@ -181,9 +183,10 @@ class PPO:
         for it in range(cfg.update_iters):
             for mb in self.minibatches(data, keys):
                 closs, lr, lc = self.critic_loss(mb)
-                aloss, ent = self.actor_loss(mb)
+                aloss, ent, clipped = self.actor_loss(mb)
                 self.step(closs + aloss, actor=True, critic=True)
-                sums += torch.cat([torch.stack([aloss.detach(), lr.detach(), ent.detach()]), lc.detach().reshape(-1)])
+                sums += torch.cat([torch.stack([aloss.detach(), lr.detach(), ent.detach(), clipped]),
+                                   lc.detach().reshape(-1)])
                 count += 1
             kl = self.kl_to_rollout_policy(data)
             if cfg.kl_early_stop and kl > cfg.target_kl:
@@ -191,8 +194,8 @@ class PPO:
                 break
         means = (sums / max(count, 1)).tolist()
         return {"Loss/Loss_pi": means[0], "Loss/Loss_reward_critic": means[1],
-                **self.cost_critic_columns(means[3:]), "Train/Entropy": means[2], "Train/KL": kl,
-                "Train/StopIter": stop_iter}
+                **self.cost_critic_columns(means[4:]), "Train/Entropy": means[2], "Train/KL": kl,
+                "Train/StopIter": stop_iter, "Train/ClipFraction": means[3]}
 
     def cost_critic_columns(self, losses) -> dict:
         """``Loss/Loss_cost_critic`` (with several constraints: their sum, and one column per

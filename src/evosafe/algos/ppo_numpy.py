@@ -205,7 +205,8 @@ class NumpyPPOUpdate:
             from ..errors import NonFinite
 
             raise NonFinite("a loss became NaN or infinite")
-        return loss_pi, loss_r, loss_c, entropy
+        clip_fraction = float(np.count_nonzero(np.abs(ratio - 1.0) > cfg.clip)) / B
+        return loss_pi, loss_r, loss_c, entropy, clip_fraction
 
     def adam_step(self):
         """The per-network gradient-norm clip, then one Adam step on each network's buffer."""
@@ -247,7 +248,7 @@ class NumpyPPOUpdate:
         self._load_optimizer()
         arrays = {k: data[k].numpy() for k in keys}
         full = {k: arrays[k] for k in ("obs", "actions", "logp")}
-        sums, count = np.zeros(4), 0
+        sums, count = np.zeros(5), 0
         kl, stop_iter = 0.0, cfg.update_iters
         n, bs = arrays["obs"].shape[0], cfg.batch_size
         try:
@@ -269,7 +270,7 @@ class NumpyPPOUpdate:
             self._store_optimizer()
         means = (sums / max(count, 1)).tolist()
         return {"Loss/Loss_pi": means[0], "Loss/Loss_reward_critic": means[1], "Loss/Loss_cost_critic": means[2],
-                "Train/Entropy": means[3], "Train/KL": kl, "Train/StopIter": stop_iter}
+                "Train/Entropy": means[3], "Train/KL": kl, "Train/StopIter": stop_iter, "Train/ClipFraction": means[4]}
 
 
 def _standardize(x):
