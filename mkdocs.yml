@@ -29,6 +29,7 @@ plugins:
             members_order: source
             show_signature_annotations: true
             separate_signature: true
+            line_length: 88
 nav:
   - Home: index.md
   - Getting started: getting-started.md

@@ -1,9 +1,11 @@
 """The training options page, generated from the options' one declaration
 (``evosafe.config.SECTIONS``), so it cannot fall behind the code: between ``<!-- options -->``
-and ``<!-- /options -->`` in ``docs/options.md`` stands one table per section (option,
-command-line flag, default with the task and algorithm presets, limits, help). The table is
-committed, so the page reads on a code host too; the MkDocs hook writes it afresh into the site,
-and ``python mkdocs_hooks.py`` rewrites the committed page (a test checks that they agree)."""
+and ``<!-- /options -->`` in ``docs/options.md`` stands one table per section (option, default
+with the task and algorithm presets, limits, help; the command-line flag is the name with ``-``
+for ``_``). The table is committed, so the page reads on a code host too; the MkDocs hook writes
+it afresh into the site, and ``python mkdocs_hooks.py`` rewrites the committed page (a test
+checks that they agree).
+Also: the docstrings' Sphinx roles rendered as the code they name (:func:`on_page_content`)."""
 
 from __future__ import annotations
 
@@ -27,14 +29,13 @@ def table() -> str:
     out = []
     for title, cls in SECTIONS.items():
         out += [f"## {title}", "", (cls.__doc__ or "").strip(), "",
-                "| option | flag | default | limits | what it does |", "|---|---|---|---|---|"]
+                "| option | default | limits | what it does |", "|---|---|---|---|"]
         for f in dataclasses.fields(cls):
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
             presets = [f"{key}: `{p[f.name]!r}`" for key, p in (*ENV_PRESETS.items(), *ALGO_PRESETS.items())
                        if f.name in p]
             shown = f"`{default!r}`" + (f" ({'; '.join(presets)})" if presets else "")
-            cells = [f"`{f.name}`", f"`--{f.name.replace('_', '-')}`", shown, _cell(limit_text(f.metadata)),
-                     _cell(f.metadata.get("help", ""))]
+            cells = [f"`{f.name}`", shown, _cell(limit_text(f.metadata)), _cell(f.metadata.get("help", ""))]
             out.append("| " + " | ".join(cells) + " |")
         out.append("")
     return "\n".join(out).rstrip("\n")
@@ -51,6 +52,21 @@ def with_table(markdown: str) -> str:
 
 def on_page_markdown(markdown, page, config, files):
     return with_table(markdown)
+
+
+# The docstrings cross-reference in Sphinx's roles (``:func:`~evosafe.envs.make_env```), which read
+# well in the source and in ``help()``; mkdocstrings renders them as code after a literal role.
+_ROLE = re.compile(r":(?:func|class|meth|mod|data|attr|exc|obj):<code>(~?)([^<]+)</code>")
+
+
+def _unrole(match) -> str:
+    short, target = match.group(1), match.group(2)
+    return f"<code>{target.rsplit('.', 1)[-1] if short else target}</code>"
+
+
+def on_page_content(html_text, page, config, files):
+    """The API page's Sphinx roles as the code they name (``~`` keeps the last name only)."""
+    return _ROLE.sub(_unrole, html_text)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,10 @@ timing columns removed (values only, so renaming a column keeps it).
     python benchmarks/fingerprint.py > after.txt     # at the new one
     diff before.txt after.txt                         # empty: every trained number is the same
 
+When this script itself changes what it digests (a log column added since, a field of the
+checkpoint that nothing read and was removed), run the newer script on both revisions' code:
+``PYTHONPATH=../old/src python benchmarks/fingerprint.py > before.txt``.
+
 About a minute on one core.
 """
 
@@ -52,7 +56,7 @@ TIMING = ("Time/", "wall_time", "Evo/Time")
 # ratios were clipped, how well the critics predicted) and change no trained number, so a
 # fingerprint taken before they existed still compares (their values are checked by tests)
 ADDED = ("Train/ClipFraction", "Value/ExplainedVariance")
-SKIP = {"added"}  # the cost buffer's count of states ever added: a log figure, dropped in issue #15
+SKIP = {"added"}  # the cost buffer's count of states ever added: a log figure, no longer kept
 
 
 def digest_tensors(obj, h) -> None:
@@ -96,7 +100,11 @@ def fingerprint(name: str, options: dict, root: str) -> str:
         evosafe.train(run_dir=run_dir, **options)
     state = ckpt.load(os.path.join(run_dir, "checkpoints", "latest.pt"))
     h = hashlib.sha256()
-    digest_tensors({k: state[k] for k in ("agent", "algo", "evolution", "episodes", "total_steps", "epoch")}, h)
+    # the episode log's state without "count", a tally of finished episodes that older checkpoints
+    # kept and nothing read (removed): the fingerprint is of what training computes
+    episodes = {k: v for k, v in state["episodes"].items() if k != "count"}
+    digest_tensors({**{k: state[k] for k in ("agent", "algo", "evolution", "total_steps", "epoch")},
+                    "episodes": episodes}, h)
     progress = digest_csv(os.path.join(run_dir, "progress.csv"))
     evolution = digest_csv(os.path.join(run_dir, "evolution.csv"))
     return f"{name:15s} weights {h.hexdigest()[:16]}  progress {progress}  evolution {evolution}"

@@ -2,6 +2,7 @@
 page or an API reference that no longer resolves; the generated pages hold what they promise."""
 
 import os
+import re
 import subprocess
 import sys
 
@@ -19,8 +20,14 @@ def test_the_site_builds_strictly_with_the_api_reference_and_every_option(tmp_pa
                        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"}, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-4000:]
     api = (site / "api" / "index.html").read_text()
-    for name in ("make_env", "train", "load_policy", "evaluate", "sweep", "tune", "plot", "EvolutionOptions"):
-        assert f'id="evosafe.{name}"' in api or f'id="evosafe.config.{name}"' in api, name
+    for name in ("make_env", "train", "load_policy", "evaluate", "sweep", "tune", "plot", "config.TrainConfig",
+                 "config.make_config", "trainer.Trainer", "algos.ppo.PPO", "algos.cpo.cpo_dual",
+                 "evolution.step.EvolutionStep"):
+        assert f'id="evosafe.{name}"' in api, name
+    text = re.sub(r"<[^>]+>", "", api)
+    # the docstrings' Sphinx roles read as code, not as ":func:" text; no dataclass field() calls
+    assert not re.search(r":(func|class|meth|mod|data|attr|exc|obj):", text), re.findall(r".{40}:func:.{40}", text)
+    assert "field(" not in text and "metadata=" not in text
     options = (site / "options" / "index.html").read_text()
     missing = [k for k in FIELDS if f"<code>{k}</code>" not in options]
     assert not missing, f"options page lacks {missing}"

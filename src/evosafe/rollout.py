@@ -107,7 +107,6 @@ class EpisodeLog:
         self.cost_names = tuple(cost_names)
         self.ret, self.cost, self.length = [], [], []
         self.costs = []  # k > 1: per-constraint episode costs, one list of k numbers per episode
-        self.count = 0
         self.rollout_cost, self.rollout_len, self.rollout_costs = [], [], []  # episodes that ended in this rollout
         self.last_cost, self.last_len = float("nan"), float("nan")
         self.last_costs = np.full(len(self.cost_names), np.nan)
@@ -146,7 +145,6 @@ class EpisodeLog:
                 ended = info["episode_costs"][done].tolist()
                 self.rollout_costs += ended
                 self.costs = (self.costs + ended)[-self.window:]
-            self.count += int(done.sum())
 
     def means(self) -> dict:
         m = lambda x: float(np.mean(x)) if x else float("nan")  # noqa: E731
@@ -157,7 +155,7 @@ class EpisodeLog:
         return out
 
     def state_dict(self) -> dict:
-        s = {"ret": list(self.ret), "cost": list(self.cost), "length": list(self.length), "count": self.count,
+        s = {"ret": list(self.ret), "cost": list(self.cost), "length": list(self.length),
              "last_cost": self.last_cost, "last_len": self.last_len}
         if len(self.cost_names) > 1:
             s.update(costs=[list(c) for c in self.costs], last_costs=[float(v) for v in self.last_costs])
@@ -165,7 +163,6 @@ class EpisodeLog:
 
     def load_state_dict(self, s: dict) -> None:
         self.ret, self.cost, self.length = list(s["ret"]), list(s["cost"]), list(s["length"])
-        self.count = int(s["count"])
         self.last_cost, self.last_len = s["last_cost"], s["last_len"]
         if len(self.cost_names) > 1:
             self.costs = [list(c) for c in s["costs"]]

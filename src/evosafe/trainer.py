@@ -96,6 +96,17 @@ def explained_variance(values, returns) -> float:
 
 
 class Trainer:
+    """One run: builds the task, the agent, the algorithm and (with ``evolve``) the evolutionary
+    step from ``cfg``, then runs the epoch loop (rollout -> update -> evolutionary step -> log
+    -> checkpoint) in ``cfg.run_dir``.
+
+    ``cfg``: a validated :class:`~evosafe.config.TrainConfig`. :meth:`resume` rebuilds a trainer
+    from a run directory's checkpoint, :meth:`train` runs the remaining epochs, :meth:`save`
+    writes the checkpoint; ``hooks`` are called after every rollout step with the raw
+    observations and their costs (the evolutionary step's cost buffer is filled by one). :func:`evosafe.train` is
+    the way in for a user; this class is the way in for one who changes the loop.
+    """
+
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
         use_threads(cfg.torch_threads)
@@ -237,6 +248,7 @@ class Trainer:
             raise NonFinite(f"the update left NaN or infinite numbers in {bad}")
 
     def save(self, finished: bool = False) -> None:
+        """Write the checkpoint (atomically); a finished run also gets its ``policy.pt``."""
         state = self.state_dict(finished)
         ckpt.save(checkpoint_path(self.cfg.run_dir), state)
         if finished:  # the final policy alone, small enough to keep with the run's logs
@@ -244,13 +256,15 @@ class Trainer:
 
     # -- the loop -----------------------------------------------------------------------------
     def train(self, resume: bool = False, progress: bool = True) -> dict:
+        """Run the epochs left of the budget (``resume``: continuing a checkpoint, whose log rows
+        after it are dropped first), logging each to progress.csv (and TensorBoard) and writing
+        a checkpoint every ``checkpoint_every`` epochs and at the end; returns the last row."""
         cfg = self.cfg
         run_dir = cfg.run_dir
-        csv_log = CSVLog(os.path.join(run_dir, "progress.csv"))
         if resume:  # drop rows written after the checkpoint: they are about to be recomputed
             for name in CSV_LOGS:
                 CSVLog(os.path.join(run_dir, name)).truncate_after("Train/Epoch", self.epoch - 1)
-            csv_log = CSVLog(os.path.join(run_dir, "progress.csv"))
+        csv_log = CSVLog(os.path.join(run_dir, "progress.csv"))
         tb = TensorBoard(os.path.join(run_dir, "tb"), purge_step=self.total_steps if resume else None) if cfg.tensorboard else None
         bar = ProgressBar(cfg.steps, self.budget_used()) if progress else None
         row = {}
@@ -321,6 +335,8 @@ class Trainer:
             self.evolution.close()
 
     def run_epoch(self) -> dict:
+        """One epoch: the rollout, the algorithm's update, the evolutionary step when due; its
+        progress.csv row."""
         cfg = self.cfg
         t0 = time.perf_counter()
         frac = max(0.0, 1.0 - self.budget_used() / cfg.steps) if cfg.linear_lr_decay else 1.0

@@ -225,6 +225,15 @@ class Linearisation(NamedTuple):
 
 
 class CPO(PPO):
+    """CPO's update (this module's docstring has the step): the critics regressed as in PPO, then
+    one trust-region step of the policy from the reward and cost surrogates' gradients.
+
+    ``agent``, ``cfg``: as :class:`~evosafe.algos.ppo.PPO` (plus ``cost_limit`` and CPO's section:
+    ``cpo_trust_region``, ``cpo_constraint``, ``cpo_kl``, ``cpo_solver``, ``cg_iters``,
+    ``cg_damping``, ``fvp_fraction``, ``line_search_*``). :attr:`c` is the constraint value of
+    the latest episodes (one per constraint with several, for :func:`cpo_dual`).
+    """
+
     def __init__(self, agent, cfg):
         super().__init__(agent, cfg)
         self.limits = cfg.per_constraint("cost_limit", agent.cost_names)

@@ -34,6 +34,15 @@ def ipo_penalty(ep_cost: float, cost_limit: float, kappa: float, penalty_max: fl
 
 
 class IPO(PPO):
+    """IPO (Liu et al. 2020): PPO on the advantage penalised by the log barrier's weight
+    ``kappa / (d - J_C)`` (capped at ``ipo_penalty_max``), recomputed before each update from the
+    latest episodic cost.
+
+    ``agent``, ``cfg``: as :class:`~evosafe.algos.ppo.PPO` (plus ``cost_limit``, ``ipo_kappa``,
+    ``ipo_penalty_max``). With several constraints one barrier per constraint (:attr:`penalty` a
+    list, in the order of ``agent.cost_names``).
+    """
+
     uses_cost_advantage = True
 
     def __init__(self, agent, cfg):

@@ -112,6 +112,16 @@ def multipliers(cfg, cost_names) -> list:
 
 
 class PPOLag(PPO):
+    """Lagrangian PPO: PPO on the penalised advantage (A_R - lambda A_C) / (1 + lambda), the
+    multiplier lambda updated before each update from the latest episodic cost J_C against the
+    limit d (``lagrangian_method``: gradient ascent with Adam, or PID).
+
+    ``agent``, ``cfg``: as :class:`~evosafe.algos.ppo.PPO` (plus ``cost_limit``,
+    ``lagrangian_init``, ``lambda_lr`` and the ``pid_*`` gains). With several constraints one
+    multiplier per constraint (:attr:`multipliers`, in the order of ``agent.cost_names``), each
+    driven by its own J_C,i and d_i.
+    """
+
     uses_cost_advantage = True
 
     def __init__(self, agent, cfg):

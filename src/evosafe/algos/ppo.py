@@ -54,6 +54,16 @@ def centre(x: torch.Tensor) -> torch.Tensor:
 
 
 class PPO:
+    """PPO's update of an :class:`~evosafe.agent.Agent` (policy and critics) over a filled
+    rollout buffer, the base every other algorithm extends.
+
+    ``agent``: the networks it updates in place; ``cfg``: the run's
+    :class:`~evosafe.config.TrainConfig` (PPO's section: ``update_iters``, ``batch_size``,
+    ``clip``, ``actor_lr``, ``critic_lr``, ``target_kl``, ``max_grad_norm``, ...). The trainer calls
+    :meth:`begin_epoch` with the latest episodes' cost, then :meth:`update` with the epoch's data;
+    :meth:`state_dict` is what a checkpoint keeps (Adam's moments, the shuffling generator).
+    """
+
     uses_cost_advantage = False  # the penalised variants set this: PPO skips standardising A_C
 
     def __init__(self, agent, cfg):

@@ -77,6 +77,18 @@ class Generation:
 
 
 class EvolutionStep:
+    """The evolutionary step of Algorithm 1 (Section 3): every ``evo_every`` epochs a population
+    of mutated copies of the agent's policy is evaluated and the best replaces it when the
+    selection rule allows.
+
+    ``opts``: the run's evolution options (``evolve``, ``population``, ``mut_std``, ``eval_episodes``,
+    ``cost_buffer_size``, ``sens_batch``, ...); ``agent``: the policy it mutates and may replace;
+    ``seed``: the run's seed (the mutation noise and sensitivity batches draw from generators of
+    their own, seeded from it); ``env_id``, ``env_options``: the task the population is evaluated
+    on; ``obs_dim``: the observation size of the cost buffer B_C, filled by the rollout with the
+    states where a cost was paid.
+    """
+
     def __init__(self, opts: EvolutionOptions, agent, seed: int, env_id: str, env_options: dict, obs_dim: int):
         self.opts, self.agent = opts, agent
         self.seed, self.env_id, self.env_options = seed, env_id, env_options
