@@ -905,3 +905,28 @@ def test_the_reproduction_check_by_hand(tmp_path):
         (d / "progress.csv").write_text("\n".join([",".join(rows[0])] + [",".join(r.values()) for r in rows]) + "\n")
     md = mod.report(str(tmp_path / "committed"), str(tmp_path / "retrained"))
     assert "| ppo-lag SafetyHalfCheetahVelocity-v1 seed-0 | 4 | 2 | epoch 2: Metrics/EpRet | (not finished) |" in md
+
+
+def test_train_runs_use_the_sweep_layout_and_plot_says_when_no_episode_finished(tmp_path, monkeypatch, capsys):
+    """``evosafe train`` writes runs/<algo>/<env>/seed-N, a sweep's layout, so plot labels the
+    algorithm by its name; runs whose episodes never finished (EpRet NaN) are refused in one line
+    with nothing written (not an empty table), and left out with a warning beside runs that did."""
+    from evosafe.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    short = ["--num-envs", "4", "--steps-per-epoch", "256", "--batch-size", "64", "--no-progress", "--tensorboard",
+             "false"]
+    assert main(["train", "--steps", "256", *short]) == 0
+    assert (tmp_path / "runs" / "ppo" / "TurtleBot3Nav-v0" / "seed-0" / "progress.csv").exists()
+    capsys.readouterr()
+    assert main(["plot", "runs"]) == 2
+    err = capsys.readouterr().err
+    assert "none of the 1 runs under runs has a finished episode" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "runs" / "results.md").exists()
+    assert main(["train", "--steps", "768", "--seed", "1", *short, "--env-options", "max_steps=50"]) == 0
+    capsys.readouterr()
+    assert main(["plot", "runs"]) == 0
+    captured = capsys.readouterr()
+    assert "1 of 2 runs left out, no finished episode" in captured.err
+    rows = (tmp_path / "runs" / "results.csv").read_text().splitlines()
+    assert len(rows) == 2 and rows[1].split(",")[1] == "ppo"

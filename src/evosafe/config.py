@@ -91,7 +91,7 @@ class RunOptions:
     seed: int = option(0, "random seed of the run (network init, sampling, environments)", at_least=0,
                        at_most=MAX_SEED)
     steps: int = option(1_000_000, "total environment steps of training", above=0)
-    run_dir: str = option("", "run directory (default runs/<algo>-<env>/seed-<seed>)")
+    run_dir: str = option("", "run directory (default runs/<algo>/<env>/seed-<seed>, a sweep's layout)")
     checkpoint_every: int = option(10, "epochs between checkpoints (one is always written at the end)", above=0)
     log_window: int = option(100, "Metrics/* are means over the last log_window finished episodes", above=0)
     tensorboard: bool = option(True, "write TensorBoard events")

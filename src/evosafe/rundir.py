@@ -29,7 +29,7 @@ CSV_LOGS = ("progress.csv", "evolution.csv")
 
 
 def default_run_dir(cfg: TrainConfig) -> str:
-    return os.path.join("runs", f"{cfg.algo}-{env_dirname(cfg.env)}", f"seed-{cfg.seed}")
+    return os.path.join("runs", cfg.algo, env_dirname(cfg.env), f"seed-{cfg.seed}")  # a sweep's layout
 
 
 def is_run_dir(path: str) -> bool:

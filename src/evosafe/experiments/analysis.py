@@ -580,9 +580,18 @@ def analyse(exp_dir: str, last_k: int | None = None, reference=None, out_dir: st
         if isinstance(at_steps, bool) or not isinstance(at_steps, int) or at_steps < 1:
             raise EvosafeError(f"--at-steps must be a positive integer, got {at_steps!r}")
         runs = read_up_to(runs, at_steps)
+    groups, table = summarize(runs, last_k, reference)
+    kept = {id(p[2]) for pts in groups.values() for p in pts}
+    empty = [r["dir"] for r in runs if id(r) not in kept]
+    if len(empty) == len(runs):
+        raise EvosafeError(f"none of the {len(runs)} runs under {exp_dir} has a finished episode in its last "
+                           f"{last_k} epochs (EpRet and EpCost are NaN until an episode ends): train longer; "
+                           "nothing was written")
+    if empty:
+        warnings.warn(f"{len(empty)} of {len(runs)} runs left out, no finished episode in their last {last_k} "
+                      f"epochs: {', '.join(empty[:3])}{' ...' if len(empty) > 3 else ''}", stacklevel=2)
     out_dir = out_dir or exp_dir
     os.makedirs(out_dir, exist_ok=True)
-    groups, table = summarize(runs, last_k, reference)
     names = {r["algo"] for r in runs}
     if baseline is not None and baseline not in names:
         raise EvosafeError(f"--baseline {baseline}: no runs of it under {exp_dir}")
