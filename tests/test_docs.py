@@ -31,7 +31,7 @@ def test_the_site_builds_strictly_with_the_api_reference_and_every_option(tmp_pa
     options = (site / "options" / "index.html").read_text()
     missing = [k for k in FIELDS if f"<code>{k}</code>" not in options]
     assert not missing, f"options page lacks {missing}"
-    assert "runs/&lt;algo&gt;-&lt;env&gt;/seed-&lt;seed&gt;" in options  # escaped, so a reader sees <algo>
+    assert "runs/&lt;algo&gt;/&lt;env&gt;/seed-&lt;seed&gt;" in options  # escaped, so a reader sees <algo>
     for page in ("getting-started", "sm-ppo", "baselines", "studies", "results", "reliability", "benchmarks",
                  "design", "your-own-task", "tasks", "constraints"):
         assert (site / page / "index.html").exists(), page

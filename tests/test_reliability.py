@@ -442,13 +442,14 @@ def test_the_memory_estimate_by_hand():
     # gradient, Adam's two moments)
     nets = ((3 + 1) * 8 + (8 + 1) * 8 + (8 + 1) * 2 + 2 * ((3 + 1) * 8 + (8 + 1) * 8 + (8 + 1) * 1)) * 16
     assert estimate(cfg, 3, 2) == {"hidden_sizes": nets, "steps_per_epoch": 1000 * ((3 + 2 + 12) * 4 + 3 * 2 * 16 * 4)}
-    # three constraints: two more cost critics, their activations and two more costs and values per step
-    three = estimate(cfg, 3, 2, num_costs=3)
+    # three constraints with a cost critic each: two more cost critics, their activations and two
+    # more costs and values per step
+    three = estimate(make_config({**cfg.to_dict(), "cost_critic": "separate"}), 3, 2, num_costs=3)
     assert three["hidden_sizes"] == nets + 2 * ((3 + 1) * 8 + (8 + 1) * 8 + (8 + 1) * 1) * 16
     assert three["steps_per_epoch"] == 1000 * ((3 + 2 + 16) * 4 + 5 * 2 * 16 * 4)
-    # the same three with one shared cost critic: one cost network whose last layer has 3 heads
-    # (two more outputs of 8 + 1 weights each), and one network's activations
-    shared = estimate(make_config({**cfg.to_dict(), "cost_critic": "shared"}), 3, 2, num_costs=3)
+    # the same three with one shared cost critic (the default): one cost network whose last layer
+    # has 3 heads (two more outputs of 8 + 1 weights each), and one network's activations
+    shared = estimate(cfg, 3, 2, num_costs=3)
     assert shared["hidden_sizes"] == nets + 2 * (8 + 1) * 16
     assert shared["steps_per_epoch"] == 1000 * ((3 + 2 + 16) * 4 + 3 * 2 * 16 * 4)
     evo = make_config({"algo": "sm-ppo", "env": "SafetyPointGoal1-v0", "steps_per_epoch": 1000, "hidden_sizes": [8, 8], "population": 4,

@@ -115,3 +115,8 @@ studies:
     logs: convergence_turtlebot3/runs
     script: [experiments/convergence_report.py, "6M={results}/convergence_turtlebot3/runs",
              "2M (the study's rerun)={results}/turtlebot3_rerun/runs"]
+  cost_critic_layout:
+    tables: [cost_critic_layout/results.md, cost_critic_layout/results.csv, cost_critic_layout/constraints.md,
+             cost_critic_layout/constraints.csv]
+    logs: cost_critic_layout/runs
+    plot: {baseline: separate}

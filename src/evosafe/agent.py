@@ -1,4 +1,4 @@
-"""The agent: Gaussian policy, reward critic, a cost critic per constraint and the running normalisers.
+"""The agent: Gaussian policy, reward critic, cost critics (a head per constraint) and the running normalisers.
 
 The policy's action mean is a plain MLP ``f_theta(s)``; the log-std is one state-independent
 parameter vector (it is not part of ``f`` and is never mutated by the evolutionary step).
@@ -228,7 +228,7 @@ class SharedCostCritic(nn.Module):
         return self.reward_head(x[0])[:, 0], self.cost_heads(x[1])
 
 
-def make_critics(sizes, activation: str, num_costs: int, layout: str = "separate") -> nn.Module:
+def make_critics(sizes, activation: str, num_costs: int, layout: str = "shared") -> nn.Module:
     """The critics of a policy: :class:`TwinCritic` (a cost critic per constraint) or, with
     ``layout="shared"`` and several constraints, :class:`SharedCostCritic` (one cost critic, a
     head per constraint). With one constraint both layouts are the same network."""

@@ -151,9 +151,9 @@ class NetworkOptions:
     hidden_sizes: list = option([64, 64], "hidden layer sizes of the policy and of both critics")
     activation: str = option("tanh", "hidden activation: tanh or relu", choices=("tanh", "relu"))
     init_std: float = option(0.5, "initial std of the Gaussian policy (state-independent log-std)", above=0)
-    cost_critic: str = option("separate", "several constraints: a cost critic per constraint (separate) or one cost "
-                              "critic with a head per constraint (shared: the cost of one critic whatever their "
-                              "number); one constraint: the same network either way", choices=("separate", "shared"))
+    cost_critic: str = option("shared", "several constraints: one cost critic with a head per constraint (shared: the "
+                              "cost of one critic whatever their number) or a cost critic per constraint (separate); "
+                              "one constraint: the same network either way", choices=("shared", "separate"))
 
 
 @dataclass
