@@ -55,7 +55,7 @@ import torch
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from .cpo_omnisafe import mean_over_actions, omnisafe_cpo_step
-from .ppo import PPO, centre, standardize
+from .ppo import PPO, normalise_advantages, update_columns
 
 
 def conjugate_gradient(Avp, b: torch.Tensor, iters: int, tol: float = 1e-10) -> torch.Tensor:
@@ -283,9 +283,8 @@ class CPO(PPO):
         return (ratio * adv_r).mean(), (ratio * adv_c).mean()
 
     def advantages(self, data):
-        """The surrogates' advantages: A_R standardised (if ``adv_norm``), A_C centred only (its scale must match c's)."""
-        adv_r = standardize(data["adv_r"]) if self.cfg.adv_norm else data["adv_r"]
-        return adv_r, centre(data["adv_c"])
+        """The surrogates' advantages (:func:`~evosafe.algos.ppo.normalise_advantages`, stage ``cpo``)."""
+        return normalise_advantages(self.cfg, "cpo", data["adv_r"], data["adv_c"])
 
     def linearise(self, data: dict, fisher_data: dict | None = None) -> "Linearisation":
         """The local model of the module doc at the current policy: the surrogates, their gradients
@@ -371,10 +370,9 @@ class CPO(PPO):
                 case, step, lam, nu = omnisafe_cpo_step(lin.xg, lin.xb, q, r, s, self.c, cfg.cpo_trust_region, bb)
             extra = {"Misc/Nu": nu, "Misc/ConstraintC": self.c}
         frac, accepted, kl = self.line_search(data, lin, step, case)
-        return {"Loss/Loss_pi": -float(lin.sur_r.detach()), "Loss/Loss_reward_critic": means[0],
-                **self.cost_critic_columns(means[1:]), "Train/Entropy": float(a.entropy().detach()), "Train/KL": kl,
-                "Train/StopIter": cfg.update_iters, "Misc/CPOCase": case, "Misc/StepFrac": frac,
-                "Misc/AcceptedStep": accepted, "Misc/Lambda": lam, **extra}
+        return update_columns(a.cost_names, -float(lin.sur_r.detach()), means[0], means[1:], float(a.entropy().detach()),
+                              kl, cfg.update_iters, **{"Misc/CPOCase": case, "Misc/StepFrac": frac,
+                                                       "Misc/AcceptedStep": accepted, "Misc/Lambda": lam, **extra})
 
     def multi_constraint_step(self, lin: "Linearisation"):
         """The step of :func:`cpo_dual` from the linearisation's k gradients: ``(case, step, lambda, nu)``."""

@@ -53,6 +53,45 @@ def centre(x: torch.Tensor) -> torch.Tensor:
     return x - x.mean() if x.ndim == 1 else x - x.mean(0)
 
 
+def normalise_advantages(cfg, stage: str, adv_r, adv_c, scale=standardize, shift=centre):
+    """The advantage normalisation of every update, in one place: ``(A_R, A_C)`` at ``stage``.
+
+    * ``"epoch"``: once over the epoch's data, before the passes; with ``adv_norm`` and
+      ``adv_norm_scope: epoch`` (OmniSafe 0.5.0's buffer) A_R standardised, A_C centred.
+    * ``"minibatch"``: in each minibatch; with ``adv_norm`` and ``adv_norm_scope: minibatch``
+      (the default) A_R and A_C both standardised.
+    * ``"cpo"``: CPO's surrogates, over the epoch; A_R standardised with ``adv_norm``, A_C always
+      centred and never scaled (its scale must stay that of the constraint value c).
+
+    ``adv_c`` None: the algorithm does not use it. ``scale`` / ``shift``: the arithmetic
+    (:func:`standardize`, :func:`centre`; the NumPy update passes its own).
+    """
+    if stage == "cpo":
+        return (scale(adv_r) if cfg.adv_norm else adv_r), shift(adv_c)
+    if not cfg.adv_norm or cfg.adv_norm_scope != stage:
+        return adv_r, adv_c
+    if stage == "epoch":
+        return scale(adv_r), (shift(adv_c) if adv_c is not None else None)
+    return scale(adv_r), (scale(adv_c) if adv_c is not None else None)
+
+
+def update_columns(cost_names, loss_pi: float, loss_r: float, loss_c, entropy: float, kl: float, stop_iter: int,
+                   **extra) -> dict:
+    """The update's columns of progress.csv, one layout for every algorithm and backend:
+    ``Loss/Loss_pi``, ``Loss/Loss_reward_critic``, ``Loss/Loss_cost_critic`` (with several
+    constraints their sum and ``Loss/Loss_cost_critic/<name>`` each; ``loss_c`` one loss per
+    constraint, in the order of ``cost_names``), ``Train/Entropy``, ``Train/KL``,
+    ``Train/StopIter``, then the algorithm's own ``extra`` columns."""
+    loss_c = list(loss_c)
+    if len(loss_c) == 1:
+        cost = {"Loss/Loss_cost_critic": loss_c[0]}
+    else:
+        cost = {"Loss/Loss_cost_critic": float(sum(loss_c)),
+                **{f"Loss/Loss_cost_critic/{n}": v for n, v in zip(cost_names, loss_c)}}
+    return {"Loss/Loss_pi": loss_pi, "Loss/Loss_reward_critic": loss_r, **cost, "Train/Entropy": entropy,
+            "Train/KL": kl, "Train/StopIter": stop_iter, **extra}
+
+
 class PPO:
     """PPO's update of an :class:`~evosafe.agent.Agent` (policy and critics) over a filled
     rollout buffer, the base every other algorithm extends.
@@ -126,9 +165,7 @@ class PPO:
         cfg = self.cfg
         adv_r = mb["adv_r"]
         adv_c = mb["adv_c"] if self.uses_cost_advantage else None
-        if cfg.adv_norm and cfg.adv_norm_scope == "minibatch":
-            adv_r = standardize(adv_r)
-            adv_c = standardize(adv_c) if adv_c is not None else None
+        adv_r, adv_c = normalise_advantages(cfg, "minibatch", adv_r, adv_c)
         logp = self.agent.log_prob(mb["obs"], mb["actions"])
         loss, ratio = clipped_surrogate(logp, mb["logp"], self.policy_advantage(adv_r, adv_c), cfg.clip)
         entropy = self.agent.entropy()
@@ -182,8 +219,8 @@ class PPO:
         count = 0
         kl, stop_iter = 0.0, cfg.update_iters
         keys = self.BATCH_KEYS if self.uses_cost_advantage else tuple(k for k in self.BATCH_KEYS if k != "adv_c")
-        if cfg.adv_norm and cfg.adv_norm_scope == "epoch":  # once over the epoch, as OmniSafe's buffer does
-            data = {**data, "adv_r": standardize(data["adv_r"]), "adv_c": centre(data["adv_c"])}
+        adv_r, adv_c = normalise_advantages(cfg, "epoch", data["adv_r"], data["adv_c"])
+        data = {**data, "adv_r": adv_r, "adv_c": adv_c}
         if cfg.update_backend == "numpy":  # the same passes, forward and backward written out in NumPy
             if self._numpy is None:
                 from .ppo_numpy import NumpyPPOUpdate
@@ -203,17 +240,8 @@ class PPO:
                 stop_iter = it + 1
                 break
         means = (sums / max(count, 1)).tolist()
-        return {"Loss/Loss_pi": means[0], "Loss/Loss_reward_critic": means[1],
-                **self.cost_critic_columns(means[4:]), "Train/Entropy": means[2], "Train/KL": kl,
-                "Train/StopIter": stop_iter, "Train/ClipFraction": means[3]}
-
-    def cost_critic_columns(self, losses) -> dict:
-        """``Loss/Loss_cost_critic`` (with several constraints: their sum, and one column per
-        constraint, ``Loss/Loss_cost_critic/<name>``)."""
-        if len(losses) == 1:
-            return {"Loss/Loss_cost_critic": losses[0]}
-        return {"Loss/Loss_cost_critic": float(sum(losses)),
-                **{f"Loss/Loss_cost_critic/{n}": v for n, v in zip(self.agent.cost_names, losses)}}
+        return update_columns(self.agent.cost_names, means[0], means[1], means[4:], means[2], kl, stop_iter,
+                              **{"Train/ClipFraction": means[3]})
 
     def state_dict(self) -> dict:
         return {"opt": self.opt.state_dict(), "generator": self.generator.get_state()}

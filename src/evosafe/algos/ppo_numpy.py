@@ -30,6 +30,8 @@ import math
 import numpy as np
 import torch
 
+from .ppo import normalise_advantages, update_columns
+
 
 class _Flat:
     """Tensors laid out in one float32 vector, with a view of each slice shaped as its tensor."""
@@ -166,9 +168,7 @@ class NumpyPPOUpdate:
         # policy: clipped surrogate on the algorithm's advantage, minus the entropy bonus
         adv_r = mb["adv_r"]
         adv_c = mb.get("adv_c")
-        if cfg.adv_norm and cfg.adv_norm_scope == "minibatch":
-            adv_r = _standardize(adv_r)
-            adv_c = _standardize(adv_c) if adv_c is not None else None
+        adv_r, adv_c = normalise_advantages(cfg, "minibatch", adv_r, adv_c, scale=_standardize)
         adv = np.asarray(algo.policy_advantage(adv_r, adv_c), np.float32)
         logp, z = self.log_prob(mu, mb["actions"])
         ratio = np.exp(logp - mb["logp"])
@@ -269,8 +269,8 @@ class NumpyPPOUpdate:
             self.p_critic.scatter()
             self._store_optimizer()
         means = (sums / max(count, 1)).tolist()
-        return {"Loss/Loss_pi": means[0], "Loss/Loss_reward_critic": means[1], "Loss/Loss_cost_critic": means[2],
-                "Train/Entropy": means[3], "Train/KL": kl, "Train/StopIter": stop_iter, "Train/ClipFraction": means[4]}
+        return update_columns(algo.agent.cost_names, means[0], means[1], [means[2]], means[3], kl, stop_iter,
+                              **{"Train/ClipFraction": means[4]})
 
 
 def _standardize(x):
