@@ -142,7 +142,7 @@ def test_running_mean_std_one_row_path_is_the_batch_formula_bit_for_bit():
 def test_explained_variance_by_hand():
     """values (1, 2, 3), targets (1, 2, 4): Var(targets) = 14/9, Var(targets - values) = 2/9,
     so 1 - (2/9) / (14/9) = 6/7; a perfect critic 1; targets that do not vary: NaN."""
-    from evosafe.trainer import explained_variance
+    from evosafe.metrics import explained_variance
 
     assert explained_variance(torch.tensor([1.0, 2.0, 3.0]), torch.tensor([1.0, 2.0, 4.0])) == pytest.approx(6 / 7)
     assert explained_variance(torch.tensor([1.0, 2.0, 4.0]), torch.tensor([1.0, 2.0, 4.0])) == 1.0

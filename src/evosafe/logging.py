@@ -205,3 +205,28 @@ class ProgressBar:
         if self.enabled:
             self.stream.write("\n")
             self.stream.flush()
+
+
+class EpochLogs:
+    """Where each epoch's row goes: ``progress.csv``, TensorBoard's events in ``tb/`` (with
+    ``tensorboard``; ``purge_step``: a resumed run's step, after which old events are dropped) and
+    the progress bar on a terminal (with ``progress``)."""
+
+    def __init__(self, run_dir: str, tensorboard: bool, total: int, start: int, purge_step: int | None,
+                 progress: bool):
+        self.csv = CSVLog(os.path.join(run_dir, "progress.csv"))
+        self.tb = TensorBoard(os.path.join(run_dir, "tb"), purge_step=purge_step) if tensorboard else None
+        self.bar = ProgressBar(total, start) if progress else None
+
+    def write(self, row: dict, total_steps: int, budget_used: int) -> None:
+        self.csv.write(row)
+        if self.tb:
+            self.tb.write(row, total_steps)
+        if self.bar:
+            self.bar.update(budget_used, row["Metrics/EpRet"], row["Metrics/EpCost"])
+
+    def close(self) -> None:
+        if self.bar:
+            self.bar.close()
+        if self.tb:
+            self.tb.close()

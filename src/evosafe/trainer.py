@@ -1,10 +1,15 @@
 """The one trainer: rollout -> update -> (evolution step) -> log -> checkpoint, epoch after epoch.
 
 The run directory it writes into, and the lock that makes it the directory's one owner, are
-:mod:`evosafe.rundir`'s. The checkpoint (``checkpoints/latest.pt``) holds everything needed to continue bit for bit: weights, optimiser states, normalisation
-statistics, RNG states, counters, and the environments' own state where the task can save it
-(TurtleBot3Nav can; Safety-Gymnasium's MuJoCo tasks cannot, so a resumed run there starts fresh
-episodes, seeded from the run's seed and epoch).
+:mod:`evosafe.rundir`'s; where each epoch's row goes (progress.csv, TensorBoard, the progress
+bar) is :class:`~evosafe.logging.EpochLogs`'; the row's columns come from the episode log
+(:class:`~evosafe.rollout.EpisodeLog`), the algorithm's update
+(:func:`~evosafe.algos.ppo.update_columns`), the evolutionary step and :mod:`evosafe.metrics`
+(the critics' values). The checkpoint (``checkpoints/latest.pt``) holds everything needed to
+continue bit for bit: weights, optimiser states, normalisation statistics, RNG states, counters,
+and the environments' own state where the task can save it (TurtleBot3Nav can;
+Safety-Gymnasium's MuJoCo tasks cannot, so a resumed run there starts fresh episodes, seeded
+from the run's seed and epoch).
 """
 
 from __future__ import annotations
@@ -24,8 +29,9 @@ from .algos import get_algo
 from .config import EvolutionOptions, TrainConfig, make_config
 from .envs import make_env
 from .errors import EvosafeError, NonFinite, TrainingStopped
-from .logging import CSVLog, ProgressBar, TensorBoard
+from .logging import CSVLog, EpochLogs
 from .memory import check_fits
+from .metrics import value_columns
 from .rollout import EpisodeLog, RolloutBuffer, collect
 from .rundir import CSV_LOGS, check_belongs, load_run_config, owned_run
 
@@ -83,16 +89,6 @@ def check_constraints(cfg: TrainConfig, cost_names) -> None:
         if cfg.algo == "cpo" and cfg.cpo_solver == "omnisafe":
             raise EvosafeError("cpo_solver omnisafe is OmniSafe's one-constraint step; with several costs use "
                                "cpo_solver closed-form (the k-constraint dual)")
-
-
-def explained_variance(values, returns) -> float:
-    """``1 - Var(returns - values) / Var(returns)``: 1 when the critic predicts its targets, 0
-    when it does no better than their mean, negative when worse; NaN when the targets do not
-    vary (a cost critic before any cost was seen). Variances over the epoch's samples."""
-    var = float(returns.double().var(unbiased=False))
-    if var == 0.0:
-        return float("nan")
-    return 1.0 - float((returns.double() - values.double()).var(unbiased=False)) / var
 
 
 class Trainer:
@@ -264,18 +260,13 @@ class Trainer:
         if resume:  # drop rows written after the checkpoint: they are about to be recomputed
             for name in CSV_LOGS:
                 CSVLog(os.path.join(run_dir, name)).truncate_after("Train/Epoch", self.epoch - 1)
-        csv_log = CSVLog(os.path.join(run_dir, "progress.csv"))
-        tb = TensorBoard(os.path.join(run_dir, "tb"), purge_step=self.total_steps if resume else None) if cfg.tensorboard else None
-        bar = ProgressBar(cfg.steps, self.budget_used()) if progress else None
+        logs = EpochLogs(run_dir, cfg.tensorboard, cfg.steps, self.budget_used(), self.total_steps if resume else None,
+                         progress)
         row = {}
         try:
             while not self.finished():
                 row = self.run_epoch()
-                csv_log.write(row)
-                if tb:
-                    tb.write(row, self.total_steps)
-                if bar:
-                    bar.update(self.budget_used(), row["Metrics/EpRet"], row["Metrics/EpCost"])
+                logs.write(row, self.total_steps, self.budget_used())
                 last = self.finished()
                 if last or self.epoch % cfg.checkpoint_every == 0:
                     self.save(finished=last)
@@ -284,10 +275,7 @@ class Trainer:
             where = good if os.path.exists(good) else "none written yet"
             raise TrainingStopped(f"training stopped in epoch {self.epoch}: {e}; last good checkpoint: {where}") from None
         finally:
-            if bar:
-                bar.close()
-            if tb:
-                tb.close()
+            logs.close()
             self.close()
         return row
 
@@ -306,27 +294,6 @@ class Trainer:
             self.evolution_log = CSVLog(os.path.join(self.cfg.run_dir, "evolution.csv"))
         self.evolution_log.write(gen.row())
         return gen
-
-    def explained_variance_columns(self, data) -> dict:
-        """``Value/ExplainedVariance/reward`` and ``.../cost``: how much of the variance of each
-        critic's GAE targets its values at rollout time explain (:func:`explained_variance`);
-        with several constraints each one's (``.../cost/<name>``), the plain column that of
-        their sums."""
-        row = {"Value/ExplainedVariance/reward": explained_variance(data["values_r"], data["ret_r"])}
-        v, ret = data["values_c"], data["ret_c"]
-        if v.ndim == 1:
-            return {**row, "Value/ExplainedVariance/cost": explained_variance(v, ret)}
-        row["Value/ExplainedVariance/cost"] = explained_variance(v.sum(1), ret.sum(1))
-        return {**row, **{f"Value/ExplainedVariance/cost/{n}": explained_variance(v[:, j], ret[:, j])
-                          for j, n in enumerate(self.cost_names)}}
-
-    def cost_value_columns(self, values_c) -> dict:
-        """``Value/cost``: the mean cost value (with several constraints their sum, and one
-        column per constraint, ``Value/cost/<name>``)."""
-        if values_c.ndim == 1:
-            return {"Value/cost": float(values_c.mean())}
-        per = values_c.mean(0).tolist()
-        return {"Value/cost": float(sum(per)), **{f"Value/cost/{n}": v for n, v in zip(self.cost_names, per)}}
 
     def close(self) -> None:
         """Close the environments (the training one, the population's)."""
@@ -364,10 +331,7 @@ class Trainer:
         row.update({
             "Train/LR": cfg.actor_lr * frac,
             "Train/PolicyStd": float(self.agent.log_std.detach().exp().mean()),
-            "Value/reward": float(data["values_r"].mean()),
-            **self.cost_value_columns(data["values_c"]),
-            "Value/Adv": float(data["adv_r"].mean()),
-            **self.explained_variance_columns(data),
+            **value_columns(data, self.cost_names),
             "Time/Rollout": t1 - t0,
             "Time/Update": t2 - t1,
             "Time/Epoch": t2 - t0,
