@@ -930,3 +930,19 @@ def test_train_runs_use_the_sweep_layout_and_plot_says_when_no_episode_finished(
     assert "1 of 2 runs left out, no finished episode" in captured.err
     rows = (tmp_path / "runs" / "results.csv").read_text().splitlines()
     assert len(rows) == 2 and rows[1].split(",")[1] == "ppo"
+
+
+def test_the_experiments_readme_lists_every_file_once_with_its_kind():
+    """experiments/README.md says of every file in experiments/ which of the four kinds it is;
+    a file added, removed or renamed without the table changing fails here."""
+    folder = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "experiments")
+    rows = [line.split("|") for line in open(os.path.join(folder, "README.md"), encoding="utf-8")
+            if line.startswith("| `")]
+    listed = [r[1].strip().strip("`") for r in rows]
+    kinds = {r[1].strip().strip("`"): r[2].strip() for r in rows}
+    assert sorted(listed) == sorted(set(listed)), "a file listed twice"
+    on_disk = sorted(f for f in os.listdir(folder) if not f.startswith(".") and f != "__pycache__")
+    assert sorted(listed) == on_disk
+    assert {k for f, k in kinds.items() if f != "README.md"} <= {"study", "record", "analysis", "tool"}
+    assert all(kinds[f] in ("study", "record") for f in on_disk if f.endswith(".yaml"))
+    assert all(kinds[f] in ("analysis", "tool") for f in on_disk if f.endswith((".py", ".sh")))
