@@ -114,3 +114,19 @@ def test_a_short_run_says_it_trains_whole_epochs_and_why_it_has_no_episode_yet(t
     out = capsys.readouterr().out
     assert "no episode finished yet (4 environments took 2048 steps each; an episode lasts up to 5000)" in out
     assert "EpRet nan" not in out
+
+
+def test_an_option_given_twice_is_refused_in_one_line(tmp_path, capsys):
+    """argparse keeps the last of two values without a word; evosafe refuses, naming the option
+    (also in its --name=value spelling), before anything is written."""
+    from evosafe.cli import main
+
+    for argv, flag in ((["train", "--seed", "1", "--seed", "2", "--run-dir", str(tmp_path / "r")], "--seed"),
+                       (["train", "--tensorboard", "false", "--tensorboard=true", "--run-dir", str(tmp_path / "r")],
+                        "--tensorboard"),
+                       (["eval", str(tmp_path), "--episodes", "2", "--episodes=3"], "--episodes")):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and f"{flag} is given twice" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "r").exists()

@@ -167,10 +167,24 @@ MAX_STEPS = 1_000_000  # frames of a preview or render
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage mistake is one line (and exit status 2), like every other error."""
+    """argparse, but a usage mistake is one line (and exit status 2), like every other error, and
+    an option given twice is refused (argparse would keep the last without a word)."""
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+    def parse_known_args(self, args=None, namespace=None):
+        seen = {}
+        for token in (sys.argv[1:] if args is None else args):
+            if token == "--":
+                break
+            action = self._option_string_actions.get(token.split("=", 1)[0]) if token.startswith("-") else None
+            if action is None or isinstance(action, (argparse._HelpAction, argparse._VersionAction)):
+                continue
+            if id(action) in seen:
+                self.error(f"{seen[id(action)]} is given twice; give it once")
+            seen[id(action)] = token.split("=", 1)[0]
+        return super().parse_known_args(args, namespace)
 
 
 def build_parser() -> argparse.ArgumentParser:
