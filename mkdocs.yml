@@ -40,7 +40,51 @@ nav:
   - Several constraints: constraints.md
   - Studies and tuning: studies.md
   - The Doggo study on a cluster: cluster.md
-  - Results: results/README.md
+  - Results:
+      - Overview: results/README.md
+      - The TurtleBot3 study:
+          - Ten seeds (rerun): results/turtlebot3_rerun/results.md
+          - Ten seeds (first run): results/turtlebot3/results.md
+          - The demo: results/demo_turtlebot3/results.md
+          - Baselines at 6M steps: results/baselines_turtlebot3_6m.md
+          - Three times the budget, protocol: results/convergence_turtlebot3/protocol.md
+          - Three times the budget, results: results/convergence_turtlebot3/results.md
+          - Three times the budget, slopes: results/convergence_turtlebot3/slopes.md
+          - Mutation ablation: results/ablation_turtlebot3/results.md
+          - SM-PPO's search: results/tune_sm_ppo_turtlebot3/tune.md
+          - The search's validation: results/validate_sm_ppo_turtlebot3/results.md
+          - SM-PPO's evaluation episodes: results/sm_ppo_evaluation_turtlebot3/results.md
+          - Evolution for Lagrangian PPO: results/followup_ppo_lag_evolve_turtlebot3/results.md
+          - Ending at the first collision: results/followup_terminate_turtlebot3/results.md
+          - Cost tail: results/cost_tail_turtlebot3.md
+      - CPO and IPO against OmniSafe:
+          - Round 1: results/cpo_toward_omnisafe_turtlebot3/round1.md
+          - Rounds 2 and 3: results/cpo_toward_omnisafe_turtlebot3/round2_round3.md
+          - Ten seeds: results/cpo_toward_omnisafe_turtlebot3/ten_seeds.md
+          - IPO toward OmniSafe: results/cpo_toward_omnisafe_turtlebot3/ipo_toward_omnisafe.md
+          - IPO's penalty cap: results/ipo_cap_turtlebot3/results.md
+          - CPO's linearisation: results/cpo_linearisation.md
+      - Safety-Gymnasium:
+          - Protocol: results/safety_gymnasium/protocol.md
+          - Report: results/safety_gymnasium/report.md
+          - Results: results/safety_gymnasium/results.md
+          - The evolutionary step: results/safety_gymnasium/evolution.md
+          - Retraining: results/safety_gymnasium/retrain/README.md
+          - Resume check: results/safety_gymnasium/retrain/resume_check.md
+          - Seeds 15 and 20: results/safety_gymnasium/seeds_15_20/README.md
+          - OmniSafe's own runs: results/omnisafe_own_halfcheetah/results.md
+          - Lagrangian PPO with cost normalisation: results/ppo_lag_cost_normalize_halfcheetah/results.md
+      - DoggoGoal1:
+          - Small study: results/doggo_goal1/results.md
+          - Long check: results/doggo_goal1_long_check/results.md
+          - Long check, evolution: results/doggo_goal1_long_check/evolution.md
+      - Several constraints:
+          - Two constraints on TurtleBot3, protocol: results/constraints_turtlebot3/protocol.md
+          - Three constraints on PointButton1, protocol: results/constraints_pointbutton1/protocol.md
+          - Cost critic layout: results/cost_critic_layout/README.md
+          - Cost critic layout, protocol: results/cost_critic_layout/protocol.md
+          - Cost critic layout, results: results/cost_critic_layout/results.md
+          - Cost critic layout, constraints: results/cost_critic_layout/constraints.md
   - Reliability: reliability.md
   - Benchmarks: benchmarks.md
   - Design: design.md

@@ -19,6 +19,8 @@ def test_the_site_builds_strictly_with_the_api_reference_and_every_option(tmp_pa
     r = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(site)], cwd=ROOT,
                        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"}, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-4000:]
+    # every page is reachable from the navigation (MkDocs lists those that are not)
+    assert "not included in the" not in r.stdout + r.stderr, (r.stdout + r.stderr)[-3000:]
     api = (site / "api" / "index.html").read_text()
     for name in ("make_env", "train", "load_policy", "evaluate", "sweep", "tune", "plot", "config.TrainConfig",
                  "config.make_config", "trainer.Trainer", "algos.ppo.PPO", "algos.cpo.cpo_dual",
