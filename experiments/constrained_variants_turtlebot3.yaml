@@ -1,4 +1,4 @@
-# What we tried to bring CPO and IPO nearer the cost limit on TurtleBot3Nav-v0 (issue #5,
+# What we tried to bring CPO and IPO nearer the cost limit on TurtleBot3Nav-v0 (the study of CPO and IPO near the limit,
 # docs/results/README.md): CPO with the reference implementation's Monte Carlo cost advantage
 # (lam_c 1), a 4 times larger batch per update, a 10 times larger Fisher damping and a network
 # half as wide; IPO with a penalty cap of 20. Two seeds each, compared with the study's runs of
@@ -10,7 +10,7 @@ steps: 2000000
 common:
   cost_limit: 25.0
   tensorboard: false
-# CPO's and IPO's defaults when these runs were made, spelled out since issue #17 changed them
+# CPO's and IPO's defaults when these runs were made, spelled out since the defaults change of 2026-12-14 changed them
 algorithms:
   cpo-lam-c1: {algo: cpo, lam_c: 1.0, cpo_constraint: per-step, critic_lr: 0.0003, batch_size: 1024}
   cpo-batch32k: {algo: cpo, steps_per_epoch: 32768, cpo_constraint: per-step, critic_lr: 0.0003, batch_size: 1024}

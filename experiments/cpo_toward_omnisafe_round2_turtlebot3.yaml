@@ -1,4 +1,4 @@
-# Issue #17, round 2 (the protocol in docs/results/README.md, "Our CPO against OmniSafe's"): no
+# CPO toward OmniSafe's, round 2 (the protocol in docs/results/README.md, "Our CPO against OmniSafe's"): no
 # single change of cpo_toward_omnisafe_turtlebot3.yaml brought both seeds under the limit. The
 # changes that lowered the mean cost, in the order of how much (seeds 0-1, 2M steps): episodic c
 # (80.4 -> 40.4), OmniSafe's critic settings (46.2), its batch (63.9), the Fisher matrix from every
@@ -16,7 +16,7 @@ steps: 2000000
 common:
   cost_limit: 25.0
   tensorboard: false
-# IPO's defaults when these runs were made, spelled out since #17 changed them after them
+# IPO's defaults when these runs were made, spelled out since the defaults change of 2026-12-14 changed them after them
 algorithms:
   cpo-episodic-critics: {algo: cpo, cpo_constraint: episodic, critic_lr: 0.001, batch_size: 128}
   cpo-episodic-critics-batch: {algo: cpo, cpo_constraint: episodic, critic_lr: 0.001, batch_size: 128,

@@ -1,4 +1,4 @@
-# Issue #17, round 3: all of the issue's listed changes together (cpo-omnisafe-like) ended at
+# CPO toward OmniSafe's, round 3: all of the listed changes together (cpo-omnisafe-like) ended at
 # 21.64 / 46.5 and 22.43 / 27.8 (seeds 0, 1), not under the limit on both seeds and above
 # OmniSafe's own 22.67 and 29.01. Two more differences found in OmniSafe 0.5.0's source after
 # that: its critics keep their learning rate (linear_lr_decay schedules only the actor's

@@ -1,4 +1,4 @@
-# Issue #17: which differences between our CPO and OmniSafe 0.5.0's decide that OmniSafe's CPO
+# CPO toward OmniSafe's, round 1: which differences between our CPO and OmniSafe 0.5.0's decide that OmniSafe's CPO
 # meets the cost limit on TurtleBot3Nav-v0 (26.01 / 22.67 and 22.35 / 29.01 on seeds 0 and 1) and
 # ours does not (25.33 / 84.4 and 25.37 / 76.4). Each variant changes one thing from our CPO
 # toward OmniSafe's (read from OmniSafe 0.5.0's released cpo.py, CPO.yaml and buffer), then all
@@ -19,7 +19,7 @@ steps: 2000000
 common:
   cost_limit: 25.0
   tensorboard: false
-  # CPO's defaults when these runs were made (95f496a), spelled out since #17 changed them
+  # CPO's defaults when these runs were made (95f496a), spelled out since the defaults change of 2026-12-14 changed them
   cpo_constraint: per-step
   critic_lr: 0.0003
   batch_size: 1024

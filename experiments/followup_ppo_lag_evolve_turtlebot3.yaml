@@ -1,4 +1,4 @@
-# Issue #12, follow-up 1: does safety-informed evolution help a constrained method? Lagrangian PPO
+# After the search of SM-PPO's parameters, follow-up 1: does safety-informed evolution help a constrained method? Lagrangian PPO
 # against Lagrangian PPO with the evolutionary step (--evolve safety) at the search's pick 1 (trial 38,
 # chosen on the search seeds 1000-1002), ten report seeds, 2M steps, cost limit 25.
 name: followup_ppo_lag_evolve_turtlebot3

@@ -1,4 +1,4 @@
-# Issue #12, follow-up 2: is it the task? TurtleBot3Nav-v0 with terminate_on_collision (an episode ends
+# After the search of SM-PPO's parameters, follow-up 2: is it the task? TurtleBot3Nav-v0 with terminate_on_collision (an episode ends
 # at its first collision, so its cost is 0 or 1: the collision rate), PPO against SM-PPO at its
 # defaults and at the search's pick 1 (trial 38), ten report seeds, 2M steps. The cost limit (reported,
 # not used by these algorithms) is half the episodic cost at convergence of one PPO pilot run on search

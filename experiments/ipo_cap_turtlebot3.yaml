@@ -7,7 +7,7 @@ steps: 2000000
 common:
   cost_limit: 25.0
   tensorboard: false
-# IPO's defaults when these runs were made, spelled out since issue #17 changed them
+# IPO's defaults when these runs were made, spelled out since the defaults change of 2026-12-14 changed them
 algorithms:
   ipo-cap5: {algo: ipo, ipo_penalty_max: 5.0, constraint_estimate: rollout, adv_norm_scope: minibatch}
 analysis:

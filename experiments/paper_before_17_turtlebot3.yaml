@@ -1,4 +1,4 @@
-# The ten-seed study's CPO and IPO rows with the defaults they had before issue #17 (CPO: per-step
+# The ten-seed study's CPO and IPO rows with the defaults they had before the defaults change of 2026-12-14 (CPO: per-step
 # c, PPO's critic lr 3e-4 and the TurtleBot3 preset's minibatch 1024; IPO: J_C from the latest
 # rollout, advantages standardised per minibatch), beside the study's rows with today's defaults
 # (paper_turtlebot3.yaml) in the same folder, so that `evosafe plot --baseline` compares the two

@@ -1,4 +1,4 @@
-# Issue #17: ppo_lag_epoch_turtlebot3.yaml's variant met its necessary condition on seeds 0-1
+# Toward OmniSafe's costs: ppo_lag_epoch_turtlebot3.yaml's variant met its necessary condition on seeds 0-1
 # (24.93 / 23.2 and 22.45 / 6.9 against the study's 24.50 / 41.2 and 24.42 / 52.8: lower cost on
 # both, mean return 0.77 lower). IPO's same change, chosen on seeds 0-1, held up on seeds 2-9 only
 # in part (cost 57.7 against 78.7, return 2.9 lower), so Lagrangian PPO's default changes only if

@@ -1,4 +1,4 @@
-# Issue #17: IPO reached OmniSafe's cost only with A_C centred once over the epoch instead of
+# Toward OmniSafe's costs: IPO reached OmniSafe's cost only with A_C centred once over the epoch instead of
 # standardised per minibatch (--adv-norm-scope epoch) together with the 100-episode J_C window.
 # Does Lagrangian PPO, which standardises A_C per minibatch too, gain the same? Its default
 # (24.50 / 41.2 and 24.42 / 52.8 on seeds 0-1, the study's runs) already beats OmniSafe's PPOLag

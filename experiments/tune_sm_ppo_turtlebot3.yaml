@@ -1,4 +1,4 @@
-# Issue #12: search SM-PPO's free parameters on TurtleBot3Nav-v0, then validate on other seeds.
+# Search SM-PPO's free parameters on TurtleBot3Nav-v0, then validate on other seeds.
 # Protocol, fixed before the search ran (docs/results/README.md, "The search of SM-PPO's free
 # parameters"):
 # - search seeds 1000-1002, disjoint from the report seeds 0-9; PPO on the same seeds as reference;

@@ -1,4 +1,4 @@
-"""Run directories written before the configuration was sectioned (issue #15) still load, evaluate
+"""Run directories written before the configuration was sectioned still load, evaluate
 and resume. ``tests/data/runs-44d3b4a`` holds two tiny runs trained by evosafe at commit 44d3b4a:
 an SM-PPO run (its ``evolution.csv`` has the old column names) and a CPO run (its
 ``config.yaml`` gives the trust region as ``target_kl``)."""
