@@ -33,6 +33,59 @@ def test_conjugate_gradient_solves_a_known_spd_system():
     assert not np.allclose(x3.numpy(), np.linalg.solve(A, b), atol=1e-8)
 
 
+def _reference_cg(Avp, b, iters, tol=1e-10):
+    """The textbook loop, one system alone (what conjugate_gradients must equal to the bit)."""
+    x, r, p = torch.zeros_like(b), b.clone(), b.clone()
+    rr = r @ r
+    for _ in range(iters):
+        if rr < tol:
+            break
+        Ap = Avp(p)
+        alpha = rr / (p @ Ap)
+        x += alpha * p
+        r -= alpha * Ap
+        rr_new = r @ r
+        p = r + (rr_new / rr) * p
+        rr = rr_new
+    return x
+
+
+def test_side_by_side_solves_equal_solves_of_their_own_to_the_bit():
+    """Three systems solved side by side, one of them converged after one step (its right-hand
+    side an eigenvector): each solution equals its own solve's bit for bit; and CPO's Fisher
+    products of several vectors on one graph equal each vector's own product bit for bit."""
+    from evosafe.algos.cpo import conjugate_gradients
+
+    rng = np.random.default_rng(1)
+    m = rng.normal(size=(10, 10))
+    A = torch.tensor(m @ m.T + 10 * np.eye(10))
+    w, V = torch.linalg.eigh(A)
+    bs = [torch.tensor(rng.normal(size=10)), V[:, 3].clone() * 2.0, torch.tensor(rng.normal(size=10))]
+    calls = []
+
+    def Avps(ps):
+        calls.append(len(ps))
+        return [A @ p for p in ps]
+
+    got = conjugate_gradients(Avps, bs, iters=8)
+    for b, x in zip(bs, got):
+        assert torch.equal(x, _reference_cg(lambda v: A @ v, b, 8))
+    assert calls[0] == 3 and calls[-1] == 2  # the eigenvector's system stopped early
+
+    cfg = make_config({"algo": "cpo", "hidden_sizes": [8], "cost_limit": [1.0, 1.0]})
+    agent = Agent(3, 2, cfg, cost_names=("a", "b"))
+    algo = CPO(agent, cfg)
+    obs = torch.randn(40, 3)
+    with torch.no_grad():
+        mean_old, log_std_old = agent.actor(obs), agent.log_std.detach().clone()
+    one = algo.fisher_vector_product(obs, mean_old, log_std_old, damping=0.1)
+    many = algo.fisher_vector_products(obs, mean_old, log_std_old, damping=0.1)
+    n = sum(p.numel() for p in algo.actor_params)
+    vs = [torch.randn(n) for _ in range(3)]
+    for v, hv in zip(vs, many(vs)):
+        assert torch.equal(hv, one(v))
+
+
 def test_fisher_vector_product_matches_the_explicit_fisher():
     torch.manual_seed(0)
     cfg = make_config({"algo": "cpo", "hidden_sizes": [3], "init_std": 0.7})

@@ -60,20 +60,31 @@ from .ppo import PPO, normalise_advantages, update_columns
 
 def conjugate_gradient(Avp, b: torch.Tensor, iters: int, tol: float = 1e-10) -> torch.Tensor:
     """Solve ``A x = b`` for symmetric positive-definite ``A`` given only ``v -> A v``."""
-    x = torch.zeros_like(b)
-    r = b.clone()
-    p = b.clone()
-    rr = r @ r
+    return conjugate_gradients(lambda ps: [Avp(p) for p in ps], [b], iters, tol)[0]
+
+
+def conjugate_gradients(Avps, bs, iters: int, tol: float = 1e-10) -> list:
+    """:func:`conjugate_gradient` for several right-hand sides ``bs`` side by side: each
+    iteration asks ``Avps`` for ``A p`` of every system still running at once (CPO's
+    Fisher-vector products then share one graph of the KL). Each system's arithmetic is that of
+    a solve of its own, the same operations in the same order, so each solution is the same to
+    the bit; a system stops when its residual falls below ``tol``."""
+    x = [torch.zeros_like(b) for b in bs]
+    r = [b.clone() for b in bs]
+    p = [b.clone() for b in bs]
+    rr = [ri @ ri for ri in r]
+    running = list(range(len(bs)))
     for _ in range(iters):
-        if rr < tol:
+        running = [i for i in running if not rr[i] < tol]
+        if not running:
             break
-        Ap = Avp(p)
-        alpha = rr / (p @ Ap)
-        x += alpha * p
-        r -= alpha * Ap
-        rr_new = r @ r
-        p = r + (rr_new / rr) * p
-        rr = rr_new
+        for i, Ap in zip(running, Avps([p[i] for i in running])):
+            alpha = rr[i] / (p[i] @ Ap)
+            x[i] += alpha * p[i]
+            r[i] -= alpha * Ap
+            rr_new = r[i] @ r[i]
+            p[i] = r[i] + (rr_new / rr[i]) * p[i]
+            rr[i] = rr_new
     return x
 
 
@@ -264,16 +275,27 @@ class CPO(PPO):
         return kl.sum(-1).mean() if self.cfg.cpo_kl == "sum" else mean_over_actions(kl)
 
     def fisher_vector_product(self, obs, mean_old, log_std_old, damping):
+        """``v -> (H + damping I) v``, H the Hessian of the mean KL at the rollout policy (the
+        Fisher matrix), by differentiating the KL's gradient along ``v``."""
+        fvps = self.fisher_vector_products(obs, mean_old, log_std_old, damping)
+        return lambda v: fvps([v])[0]
+
+    def fisher_vector_products(self, obs, mean_old, log_std_old, damping):
+        """``[v1, v2, ...] -> [(H + damping I) v1, ...]``: the KL and its gradient's graph built
+        once for all the vectors, each product then one backward pass through it (the same
+        numbers as :meth:`fisher_vector_product` of each vector alone)."""
         params = self.actor_params
 
-        def fvp(v):
+        def fvps(vs):
             kl = self.kl(obs, mean_old, log_std_old)
-            grads = torch.autograd.grad(kl, params, create_graph=True)
-            gv = parameters_to_vector(grads) @ v
-            hv = torch.autograd.grad(gv, params)
-            return parameters_to_vector(hv) + damping * v
+            grads = parameters_to_vector(torch.autograd.grad(kl, params, create_graph=True))
+            out = []
+            for j, v in enumerate(vs):
+                hv = torch.autograd.grad(grads @ v, params, retain_graph=j < len(vs) - 1)
+                out.append(parameters_to_vector(hv) + damping * v)
+            return out
 
-        return fvp
+        return fvps
 
     def surrogates(self, data, adv_r, adv_c):
         """The reward and cost surrogates (with k > 1 constraints the cost surrogate is ``(k,)``)."""
@@ -313,11 +335,11 @@ class CPO(PPO):
         else:
             with torch.no_grad():
                 f_mean = a.actor(f_obs)
-        fvp = self.fisher_vector_product(f_obs, f_mean, log_std_old, cfg.cg_damping)
-        xb = (torch.stack([conjugate_gradient(fvp, bi, cfg.cg_iters) for bi in b]) if b.ndim == 2
-              else conjugate_gradient(fvp, b, cfg.cg_iters))
-        return Linearisation(adv_r, adv_c, mean_old, log_std_old, sur_r, sur_c, g, b,
-                             conjugate_gradient(fvp, g, cfg.cg_iters), xb)
+        fvps = self.fisher_vector_products(f_obs, f_mean, log_std_old, cfg.cg_damping)
+        # H^-1 g and each H^-1 b_i, solved side by side on shared Fisher-vector products
+        xg, *xbs = conjugate_gradients(fvps, [g, *(b if b.ndim == 2 else [b])], cfg.cg_iters)
+        xb = torch.stack(xbs) if b.ndim == 2 else xbs[0]
+        return Linearisation(adv_r, adv_c, mean_old, log_std_old, sur_r, sur_c, g, b, xg, xb)
 
     def line_search(self, data: dict, lin: "Linearisation", step: torch.Tensor, case: int):
         """Backtrack from the full step (factor ``line_search_decay``, up to ``line_search_steps``
