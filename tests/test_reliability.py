@@ -916,7 +916,7 @@ def test_a_plain_name_round_trips_and_a_hand_made_folder_that_is_not_is_refused_
     assert "| Ppo.v2_a+b-1 |" in (out / "results.md").read_text()
     shutil.copytree(out / "Ppo.v2_a+b-1", out / "a|b")
     code, err = call(["plot", str(out)], capsys)
-    assert code == 2 and "algorithm (the folder's name) 'a|b' is not a plain name" in err, err
+    assert code == 2 and "algorithm (the folder's name) 'a|b' cannot be a table cell" in err, err
 
 
 def test_a_full_disk_at_a_checkpoint_or_a_tensorboard_write_is_one_line_and_the_run_resumes(finished_run, tmp_path,

@@ -6,7 +6,8 @@ An experiment's name, its algorithms' names and the constraints' names end up as
 that is not safe in all of them (a NUL byte, a newline, ``/``, ``\\``, ``|``, ``,``) is refused
 before anything is written, and so are two names of one file that would share a folder on some
 file system (``PPO`` and ``ppo`` on a case-insensitive one), or an environment id whose folder
-name another one's maps to.
+name another one's maps to. Folders evosafe did not name (another tool's runs) are read when
+their names can be table cells (:func:`check_cell`).
 """
 
 from __future__ import annotations
@@ -46,6 +47,17 @@ def check_distinct(names, what: str, key=str.lower) -> None:
             raise EvosafeError(f"{what} {seen[k]!r} and {n!r} would share one folder (on a case-insensitive file "
                                "system, or after ':' and '/' become '_'); rename one")
         seen[k] = n
+
+
+def check_cell(value, what: str) -> str:
+    """A name read from a folder evosafe did not name (another tool's runs, e.g. OmniSafe's
+    ``CPO-{SafetyPointGoal1-v0}``): any text that stays one cell of results.csv and of a
+    Markdown table, so no control character (a NUL, a newline), ``|`` or ``,``."""
+    if not isinstance(value, str) or not value or any(ch in value for ch in "|,") or any(
+            ord(ch) < 32 or ord(ch) == 127 for ch in value):
+        raise EvosafeError(f"{what} {value!r} cannot be a table cell (it holds a control character, '|' or ','); "
+                           "rename it")
+    return value
 
 
 def check_env_id(value, what: str = "environment id") -> str:

@@ -45,7 +45,7 @@ import yaml
 from .. import checkpoint as ckpt
 from ..errors import EvosafeError
 from ..logging import read_rows
-from ..names import check_env_id, check_name
+from ..names import check_cell
 
 
 def _seed_of(dirpath: str):
@@ -89,11 +89,11 @@ def find_runs(root: str) -> list[dict]:
                 limits = {n: float(cost_limit) for n in names}
             cost_limit = None
         try:  # each becomes a table cell, a column of constraints.csv and a figure's label
-            check_name(algo, "algorithm (the folder's name)", folder=False)
+            check_cell(algo, "algorithm (the folder's name)")
             if env:
-                check_env_id(env)
+                check_cell(env, "environment")
             for n in names:
-                check_name(n, "constraint", folder=False)
+                check_cell(n, "constraint")
         except EvosafeError as e:
             raise EvosafeError(f"{dirpath}: {e}") from None
         runs.append({"dir": dirpath, "algo": algo, "env": env, "rows": rows, "cost_limit": cost_limit,
@@ -603,9 +603,9 @@ def analyse(exp_dir: str, last_k: int | None = None, reference=None, out_dir: st
         warnings.warn(w, stacklevel=2)
     md = write_table(table, out_dir, last_k, compare_to(groups, baseline) if baseline else (), note)
     paths = [os.path.join(out_dir, "results.md"), os.path.join(out_dir, "results.csv")]
-    for env in sorted({r["env"] for r in runs}):
+    for env in sorted({e for e, _ in groups}):  # an environment none of whose runs has finished an episode draws nothing
         paths += plot_pareto(groups, env, out_dir)
-        paths += plot_curves(runs, env, out_dir)
+        paths += plot_curves([r for r in runs if id(r) in kept], env, out_dir)
     ctable, points, limits = constraint_table(runs, last_k)
     if ctable:  # runs with several constraints: each constraint on its own
         md += "\n\n" + write_constraint_table(ctable, out_dir, last_k)
