@@ -1,7 +1,7 @@
-"""Training throughput with one constraint and with several (a cost critic per constraint, and one
-shared by all: ``--cost-critic shared``), and one constraint before and after the code that added
-several (``--before SRC``: another checkout's ``src`` folder, e.g. a ``git worktree`` of an older
-commit), in one run.
+"""Training throughput with one constraint and with several (one cost critic shared by all, the
+default, and a cost critic per constraint: ``--cost-critic separate``), and one constraint before
+and after the code that added several (``--before SRC``: another checkout's ``src`` folder, e.g. a
+``git worktree`` of an older commit), in one run.
 
 Each row trains Lagrangian PPO (and CPO) on TurtleBot3Nav-v0 at its preset (32 envs, 8192 steps
 per epoch, minibatch 1024, 10 passes, the KL early stop off so that every row does the same
@@ -36,8 +36,8 @@ CASES = {
     "k=2 (collision, proximity)": ["--env-options", "costs=collision,proximity", "--cost-limit", "5", "20"],
     "k=3 (collision, proximity, speed)": ["--env-options", "costs=collision,proximity,speed",
                                           "--cost-limit", "5", "20", "200"],
-    "k=3, cost_critic shared": ["--env-options", "costs=collision,proximity,speed",
-                                "--cost-limit", "5", "20", "200", "--cost-critic", "shared"],
+    "k=3, cost_critic separate": ["--env-options", "costs=collision,proximity,speed",
+                                  "--cost-limit", "5", "20", "200", "--cost-critic", "separate"],
 }
 
 

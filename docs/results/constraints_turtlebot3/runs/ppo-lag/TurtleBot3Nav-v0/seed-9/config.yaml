@@ -1,7 +1,7 @@
-algo: ppo
-seed: 6
+algo: ppo-lag
+seed: 9
 steps: 2000000
-run_dir: /work/ct-runs/ppo/TurtleBot3Nav-v0/seed-6
+run_dir: /work/ct-runs/ppo-lag/TurtleBot3Nav-v0/seed-9
 checkpoint_every: 10
 log_window: 100
 tensorboard: false
@@ -92,4 +92,4 @@ provenance:
   cpu_count: 2
   torch_threads: 1
   omp_num_threads: null
-  started: 2026-12-22T00:57:36+0000
+  started: 2026-12-22T01:56:24+0000
