@@ -969,8 +969,9 @@ def test_a_full_disk_at_a_checkpoint_or_a_tensorboard_write_is_one_line_and_the_
             "from evosafe.cli import main\n"
             "sys.exit(main(sys.argv[1:]))\n")
     tb_run = tmp_path / "tb-run"
+    tiny_tb = [a if a != "false" else "true" for a in TINY]  # TINY with --tensorboard true
     r = subprocess.run([sys.executable, "-c", code, "train", "--steps", "512", "--run-dir", str(tb_run), "--no-progress",
-                        *TINY, "--tensorboard", "true"], capture_output=True, text=True, timeout=300)
+                        *tiny_tb], capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "cannot write TensorBoard events in" in r.stderr, r.stderr
     assert "No space left on device" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -52,7 +52,7 @@ def _fits(kind: str, v) -> bool:
             "bool": lambda: isinstance(v, (bool, np.bool_)),
             "callable": lambda: callable(v),
             "count": lambda: integer and v >= 1,
-            "names": lambda: (isinstance(v, str) and v != "") or (isinstance(v, (list, tuple)) and len(v) > 0
+            "names": lambda: (isinstance(v, str) and v != "") or (isinstance(v, (list, tuple))
                                                                   and all(isinstance(x, str) and x for x in v)),
             "name": lambda: isinstance(v, str) and v != "",
             "mapping": lambda: isinstance(v, dict) and all(isinstance(k, str) for k in v),

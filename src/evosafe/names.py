@@ -22,7 +22,7 @@ _PLAIN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*\Z")
 RESERVED = ("configs", "logs", "trials", "best")
 _FILE_KINDS = (".md", ".csv", ".png", ".svg", ".pdf", ".yaml", ".yml", ".lock", ".journal", ".json", ".log", ".gz")
 # an environment id is a Gymnasium id (namespace/Name-v0) or an entry point (package.module:factory)
-_ENV_ID = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.:/-]*\Z")
+_ENV_ID = re.compile(r"[A-Za-z0-9_.][A-Za-z0-9_.:/-]*\Z")  # a leading '.' is the env module's to refuse
 
 
 def check_name(value, what: str, *, folder: bool = True) -> str:
