@@ -328,7 +328,8 @@ def test_train_and_eval_with_two_constraints_from_the_cli(tmp_path, capsys):
     assert rc == 0
     row = list(csv.DictReader(open(os.path.join(run, "progress.csv"))))[-1]
     for col in ("Metrics/EpCost/collision", "Metrics/EpCost/proximity", "Metrics/LagrangeMultiplier/proximity",
-                "Loss/Loss_cost_critic/collision", "Value/cost/proximity"):
+                "Loss/Loss_cost_critic/collision", "Value/cost/proximity", "Value/ExplainedVariance/cost/collision",
+                "Value/ExplainedVariance/cost/proximity"):
         assert col in row
     total = float(row["Metrics/EpCost"])
     assert total == pytest.approx(float(row["Metrics/EpCost/collision"]) + float(row["Metrics/EpCost/proximity"]))

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .config import MAX_SEED, is_seed
 from .errors import EvosafeError
 
 MAX_EPISODES = 10_000  # evaluation episodes run side by side in one batched environment
@@ -43,7 +44,7 @@ _ARGS = {
 }
 _KIND_TEXT = {"path": "a path (a string)", "bool": "True or False", "callable": "a function", "count": "a positive integer",
               "names": "a name or a list of names", "name": "a non-empty string", "mapping": "a mapping of option names "
-              "to values", "seed": f"an integer in [0, {2**31 - 1}]", "positive": "a positive number"}
+              "to values", "seed": f"an integer in [0, {MAX_SEED}]", "positive": "a positive number"}
 
 
 def _fits(kind: str, v) -> bool:
@@ -56,7 +57,7 @@ def _fits(kind: str, v) -> bool:
                                                                   and all(isinstance(x, str) and x for x in v)),
             "name": lambda: isinstance(v, str) and v != "",
             "mapping": lambda: isinstance(v, dict) and all(isinstance(k, str) for k in v),
-            "seed": lambda: integer and 0 <= v <= 2**31 - 1,
+            "seed": lambda: is_seed(v),
             "positive": lambda: isinstance(v, (int, float, np.number)) and not isinstance(v, (bool, np.bool_))
             and math.isfinite(v) and v > 0}[kind]()
 
@@ -270,8 +271,8 @@ def evaluate(run_dir: str, episodes: int = 10, env: str | None = None, env_optio
                            f"batched environment), got {episodes!r}")
     if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
         raise EvosafeError(f"max_steps must be a positive integer, got {max_steps!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= 2**31 - 1 - episodes:
-        raise EvosafeError(f"seed must be an integer from 0 to {2**31 - 1 - episodes} (episode i is seeded seed + i), "
+    if not is_seed(seed) or seed > MAX_SEED - episodes:
+        raise EvosafeError(f"seed must be an integer from 0 to {MAX_SEED - episodes} (episode i is seeded seed + i), "
                            f"got {seed!r}")
     _check(run_dir=run_dir, env=env, env_options=env_options, deterministic=deterministic)
     agent, cfg = load_agent(run_dir)

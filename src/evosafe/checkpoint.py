@@ -1,8 +1,9 @@
 """One checkpoint format for every algorithm: atomic writes, loads that never run code.
 
 A checkpoint is a dict of tensors, numbers, strings, lists and dicts serialised with ``torch.save``
-(in memory, so that a full disk is an OSError of our own write) to a temporary file in the same directory, flushed to disk, then renamed over the old one, so a
-kill at any moment leaves either the previous or the new checkpoint, never a broken one. Loading
+in memory (so that a full disk is an OSError of our own write), written to a temporary file in
+the same directory, flushed to disk, then renamed over the old one, so a kill at any moment
+leaves either the previous or the new checkpoint, never a broken one. Loading
 uses ``torch.load(weights_only=True)``, whose unpickler accepts only those plain types: a file
 crafted to execute code is refused. torch is imported inside the functions that use it: a command
 that only needs the paths and atomic writes here (and refuses a wrong path) does not wait for it.

@@ -75,6 +75,14 @@ def within(value, meta: dict) -> bool:
 # ``algos/__init__.py`` and ``evolution/mutations.py`` hold the same names; a test checks it).
 ALGO_NAMES = ("ppo", "sm-ppo", "ppo-lag", "cpo", "ipo")
 MAX_SEED = 2**31 - 1  # every generator a run seeds (NumPy's, torch's, the tasks' streams) takes it
+
+
+def is_seed(x) -> bool:
+    """Whether ``x`` is a seed every generator takes: an integer (NumPy's too, not a bool) in
+    [0, :data:`MAX_SEED`]."""
+    import numpy as np
+
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_)) and 0 <= x <= MAX_SEED
 EVOLVE_NAMES = ("none", "safety", "safe-abs", "gaussian")
 
 
@@ -147,8 +155,8 @@ class PPOOptions:
 
 @dataclass
 class NetworkOptions:
-    """The policy and the two critics."""
-    hidden_sizes: list = option([64, 64], "hidden layer sizes of the policy and of both critics")
+    """The policy and the critics."""
+    hidden_sizes: list = option([64, 64], "hidden layer sizes of the policy and of the critics")
     activation: str = option("tanh", "hidden activation: tanh or relu", choices=("tanh", "relu"))
     init_std: float = option(0.5, "initial std of the Gaussian policy (state-independent log-std)", above=0)
     cost_critic: str = option("shared", "several constraints: one cost critic with a head per constraint (shared: the "

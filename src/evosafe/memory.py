@@ -4,8 +4,8 @@ the option, not a traceback from NumPy's or torch's allocator minutes later.
 
 The estimate counts what scales with the options (float32 throughout):
 
-* the networks: the policy and the critics (reward, and one per constraint or one shared), each weight with
-  its gradient and Adam's two moments;
+* the networks: the policy and the critics (reward, and the cost critics: one shared with a head
+  per constraint, or one per constraint), each weight with its gradient and Adam's two moments;
 * the rollout buffer and what one epoch computes from it: per step the observation and action,
   rewards, costs, flags, log-probability, the values and advantages, and the activations of one
   batched forward pass of the policy and the critics over the whole epoch;
@@ -56,7 +56,8 @@ def weights(sizes) -> int:
 def estimate(cfg, obs_dim: int, act_dim: int, env_bytes: int = 0, num_costs: int = 1) -> dict:
     """Bytes per part of the run (a lower bound), keyed by the option that sets each part;
     ``env_bytes``: what one sub-environment of the task holds (counted for the evaluation's);
-    ``num_costs``: the constraints, one cost critic each."""
+    ``num_costs``: the constraints (a head each of one cost critic, or a cost critic each with
+    ``cost_critic: separate``)."""
     hidden = sum(cfg.hidden_sizes)
     shared = cfg.cost_critic == "shared" and num_costs > 1
     cost_nets = 1 if shared else num_costs

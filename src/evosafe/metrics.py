@@ -22,18 +22,16 @@ def value_columns(data: dict, cost_names) -> dict:
     explained variance are those of their sums, and each constraint has its own column
     (``Value/cost/<name>``, ``Value/ExplainedVariance/cost/<name>``)."""
     v_c, ret_c = data["values_c"], data["ret_c"]
-    row = {"Value/reward": float(data["values_r"].mean())}
-    if v_c.ndim == 1:
-        row["Value/cost"] = float(v_c.mean())
-    else:
-        per = v_c.mean(0).tolist()
-        row.update({"Value/cost": float(sum(per)), **{f"Value/cost/{n}": v for n, v in zip(cost_names, per)}})
-    row["Value/Adv"] = float(data["adv_r"].mean())
-    row["Value/ExplainedVariance/reward"] = explained_variance(data["values_r"], data["ret_r"])
-    if v_c.ndim == 1:
-        row["Value/ExplainedVariance/cost"] = explained_variance(v_c, ret_c)
-    else:
-        row["Value/ExplainedVariance/cost"] = explained_variance(v_c.sum(1), ret_c.sum(1))
+    several = v_c.ndim == 2
+    per = v_c.mean(0).tolist() if several else []
+    row = {"Value/reward": float(data["values_r"].mean()),
+           "Value/cost": float(sum(per)) if several else float(v_c.mean()),
+           **{f"Value/cost/{n}": v for n, v in zip(cost_names, per)},
+           "Value/Adv": float(data["adv_r"].mean()),
+           "Value/ExplainedVariance/reward": explained_variance(data["values_r"], data["ret_r"]),
+           "Value/ExplainedVariance/cost": explained_variance(v_c.sum(1), ret_c.sum(1)) if several
+           else explained_variance(v_c, ret_c)}
+    if several:
         row.update({f"Value/ExplainedVariance/cost/{n}": explained_variance(v_c[:, j], ret_c[:, j])
                     for j, n in enumerate(cost_names)})
     return row

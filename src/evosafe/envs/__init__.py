@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from ..config import MAX_SEED
+from ..config import MAX_SEED, is_seed
 from ..errors import EvosafeError
 from .base import VecEnv
 from .turtlebot3 import TurtleBot3NavEnv, TurtleBot3NavVecEnv
@@ -32,8 +32,8 @@ def make_env(env_id: str, num_envs: int = 1, seed=None, **options) -> VecEnv:
         num_envs = int(num_envs)
     if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
         raise EvosafeError(f"num_envs must be a positive integer, got {num_envs!r}")
-    if seed is not None and not _is_seed(seed) and not (
-            isinstance(seed, (list, tuple, np.ndarray)) and len(seed) == num_envs and all(_is_seed(x) for x in seed)):
+    if seed is not None and not is_seed(seed) and not (
+            isinstance(seed, (list, tuple, np.ndarray)) and len(seed) == num_envs and all(is_seed(x) for x in seed)):
         raise EvosafeError(f"seed must be None, an integer in [0, {MAX_SEED}] or a list of {num_envs} such integers "
                            f"(one per env), got {seed!r}")
     try:
@@ -41,12 +41,6 @@ def make_env(env_id: str, num_envs: int = 1, seed=None, **options) -> VecEnv:
     except MemoryError:
         raise EvosafeError(f"{num_envs:,} sub-environments of {env_id} need more memory than this machine has; "
                            "lower num_envs") from None
-
-
-def _is_seed(x) -> bool:
-    import numpy as np
-
-    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_)) and 0 <= x <= MAX_SEED
 
 
 def _make_env(env_id: str, num_envs: int, seed, **options) -> VecEnv:
