@@ -18,7 +18,7 @@ install: $(STAMP)
 # The paper's experiment in small: PPO, SM-PPO and Lagrangian PPO on TurtleBot3Nav-v0, 3 seeds,
 # then the Pareto figure, the learning curves and the table. Rerunning skips finished runs.
 demo: $(STAMP)
-	$(BIN)/evosafe sweep experiments/demo_turtlebot3.yaml --out demo-out/study --plot
+	$(BIN)/evosafe sweep studies/demo_turtlebot3.yaml --out demo-out/study --plot
 	$(BIN)/evosafe render demo-out/study/sm-ppo/TurtleBot3Nav-v0/seed-0 --out demo-out/sm-ppo-episode.gif
 	@echo "Pareto figure: demo-out/study/pareto-TurtleBot3Nav-v0.png (table: demo-out/study/results.md)"
 

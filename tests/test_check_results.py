@@ -1,4 +1,4 @@
-"""experiments/check_results.py: every table under docs/results is what its committed logs give,
+"""tools/check_results.py: every table under docs/results is what its committed logs give,
 or says why its logs are gone."""
 
 import importlib.util
@@ -13,7 +13,7 @@ RERUN = os.path.join(ROOT, "docs", "results", "turtlebot3_rerun", "runs")
 
 
 def load_checker():
-    spec = importlib.util.spec_from_file_location("check_results", os.path.join(ROOT, "experiments", "check_results.py"))
+    spec = importlib.util.spec_from_file_location("check_results", os.path.join(ROOT, "tools", "check_results.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -87,7 +87,7 @@ def test_missing_logs_or_tables_are_found(tmp_path):
 def test_a_script_table_is_its_scripts_output_on_the_committed_logs(tmp_path):
     checker, results, manifest = small_results(tmp_path)
     manifest["studies"]["slopes"] = {"tables": ["small/slopes.md"], "logs": "small/runs",
-                                     "script": ["experiments/convergence_report.py", "2M={results}/small/runs"]}
+                                     "script": ["studies/analysis/convergence_report.py", "2M={results}/small/runs"]}
     (results / "studies.yaml").write_text(yaml.safe_dump(manifest))
     (results / "small" / "slopes.md").write_text("")
     assert checker.check(str(results), write=True, echo=lambda _: None) == []

@@ -382,7 +382,7 @@ def test_held_out_check_separates_noise_from_signal():
 @pytest.mark.slow
 def test_cpo_linearisation_script(tmp_path):
     short_run(tmp_path, "cpo", "TurtleBot3Nav-v0")
-    script = os.path.join(os.path.dirname(__file__), "..", "experiments", "cpo_linearisation.py")
+    script = os.path.join(os.path.dirname(__file__), "..", "studies", "analysis", "cpo_linearisation.py")
     run = str(tmp_path / "cpo-TurtleBot3Nav-v0")
     out = subprocess.run([sys.executable, script, run, "--batches", "2"], capture_output=True, text=True, check=False)
     assert out.returncode == 0, out.stderr

@@ -1,4 +1,4 @@
-"""experiments/convergence_report.py: tail slopes and the criterion, on curves worked out by hand."""
+"""studies/analysis/convergence_report.py: tail slopes and the criterion, on curves worked out by hand."""
 
 import csv
 import importlib.util
@@ -11,7 +11,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def load():
     spec = importlib.util.spec_from_file_location("convergence_report",
-                                                  os.path.join(ROOT, "experiments", "convergence_report.py"))
+                                                  os.path.join(ROOT, "studies", "analysis", "convergence_report.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

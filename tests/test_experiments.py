@@ -2,6 +2,7 @@
 
 import csv
 import gzip
+import glob
 import os
 import shutil
 import signal
@@ -180,11 +181,10 @@ def test_experiment_files_are_validated_up_front(tmp_path):
         load_experiment(bad2)
     r = cli("sweep", bad2)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
-    for name in ("paper_turtlebot3", "paper_turtlebot3_quick", "paper_doggo_goal1", "paper_doggo_goal1_quick",
-                 "demo_turtlebot3", "omnisafe_benchmark_safetygym", "convergence_6m_turtlebot3",
-                 "doggo_goal1_long_check"):
-        exp = load_experiment(os.path.join(os.path.dirname(__file__), "..", "experiments", f"{name}.yaml"))
-        assert exp.runs("x")
+    root = os.path.join(os.path.dirname(__file__), "..")
+    for path in sorted(glob.glob(os.path.join(root, "studies", "*.yaml")) +
+                       glob.glob(os.path.join(root, "studies", "records", "*.yaml"))):
+        assert load_experiment(path).runs("x"), path  # every shipped experiment file still loads
 
 
 def test_pareto_front_and_hypervolume_by_hand():
@@ -264,7 +264,7 @@ def test_plot_of_a_sweep_writes_figures_and_table(tmp_path):
 @pytest.mark.slow
 def test_baselines_study_script(tmp_path):
     """The #5 study script end to end on one short run: the table, then a rerun that reuses it."""
-    script = os.path.join(os.path.dirname(__file__), "..", "experiments", "baselines_turtlebot3.py")
+    script = os.path.join(os.path.dirname(__file__), "..", "studies", "analysis", "baselines_turtlebot3.py")
     from evosafe.experiments.diagnostics import costliest_share
 
     assert costliest_share(np.array([0.0] * 18 + [10.0, 90.0])) == pytest.approx(1.0)  # 2 of 20 carry it all
@@ -293,7 +293,7 @@ def test_cost_tail_script(tmp_path):
     exp = write_exp(tmp_path / "exp.yaml", {"ppo": {}, "ppo-lag": {}}, seeds=2, steps=512)
     out = tmp_path / "sweep"
     assert cli("sweep", exp, "--out", str(out)).returncode == 0
-    script = os.path.join(os.path.dirname(__file__), "..", "experiments", "cost_tail.py")
+    script = os.path.join(os.path.dirname(__file__), "..", "studies", "analysis", "cost_tail.py")
     res = subprocess.run([sys.executable, script, str(out), "--algos", "ppo,ppo-lag", "--episodes", "3", "--stuck", "10"],
                          capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stderr
@@ -315,7 +315,7 @@ def test_peer_table_reads_omnisafe_and_evosafe_progress_files(tmp_path, capsys):
     import importlib.util
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("peer_table", os.path.join(root, "experiments", "peer_table.py"))
+    spec = importlib.util.spec_from_file_location("peer_table", os.path.join(root, "studies", "analysis", "peer_table.py"))
     peer = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(peer)
     omni = tmp_path / "omni" / "CPO-{TurtleBot3Nav-v0}" / "seed-000-2026"
@@ -356,7 +356,7 @@ def test_validation_file_runs_both_accountings_in_order(tmp_path):
     import importlib.util
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("validation_file", os.path.join(root, "experiments", "validation_file.py"))
+    spec = importlib.util.spec_from_file_location("validation_file", os.path.join(root, "tools", "validation_file.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     front = {"name": "t-front", "env": "TurtleBot3Nav-v0", "steps": 4096, "seeds": [1000, 1001],
@@ -374,7 +374,7 @@ def test_validation_file_runs_both_accountings_in_order(tmp_path):
 
 
 @pytest.mark.parametrize("script", sorted(
-    os.path.join(d, f) for d in ("benchmarks", "experiments", "examples")
+    os.path.join(d, f) for d in ("benchmarks", "studies/analysis", "tools", "examples")
     for f in os.listdir(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), d))
     if f.endswith(".py")))
 def test_every_script_imports(script):
@@ -392,7 +392,7 @@ def test_default_change_compares_old_and_new_runs_on_the_seeds_asked(tmp_path, c
     import importlib.util
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("default_change", os.path.join(root, "experiments", "default_change.py"))
+    spec = importlib.util.spec_from_file_location("default_change", os.path.join(root, "studies", "analysis", "default_change.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
 
@@ -579,8 +579,7 @@ def test_the_safety_gymnasium_report_judges_the_protocols_criteria_by_hand(tmp_p
     import importlib.util
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("sg_report", os.path.join(root, "experiments",
-                                                                          "safety_gymnasium_report.py"))
+    spec = importlib.util.spec_from_file_location("sg_report", os.path.join(root, "studies", "analysis", "safety_gymnasium_report.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
 
@@ -630,7 +629,7 @@ def test_carry_runs_keeps_finished_logs_and_resumes_unfinished_runs_in_another_f
     from evosafe.logging import read_rows
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("carry", os.path.join(root, "experiments", "carry_runs.py"))
+    spec = importlib.util.spec_from_file_location("carry", os.path.join(root, "tools", "carry_runs.py"))
     carry = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(carry)
     exp = write_exp(tmp_path / "e.yaml", {"ppo": {"checkpoint_every": 1}}, seeds=2, steps=512)
@@ -677,14 +676,14 @@ def test_carry_runs_keeps_finished_logs_and_resumes_unfinished_runs_in_another_f
 
 @pytest.mark.slow
 def test_continue_study_trains_with_the_study_commit_and_skips_what_it_carried(tmp_path):
-    """experiments/continue_study.sh: the runs train with the code of the commit named (their
+    """tools/continue_study.sh: the runs train with the code of the commit named (their
     provenance records it), and after save and a fresh restore nothing is trained again."""
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     git = lambda *a: subprocess.run(["git", "-C", root, *a], capture_output=True, text=True)  # noqa: E731
     if git("rev-parse", "HEAD~1").returncode != 0:
         pytest.skip("needs a git checkout with history")
     commit = git("rev-parse", "HEAD~1").stdout.strip()
-    script = os.path.join(root, "experiments", "continue_study.sh")
+    script = os.path.join(root, "tools", "continue_study.sh")
     exp = write_exp(tmp_path / "e.yaml", {"ppo": {}, "ppo-lag": {}}, seeds=1, steps=512)
     results, runs = tmp_path / "results", tmp_path / "runs"
     results.mkdir()
@@ -702,6 +701,12 @@ def test_continue_study_trains_with_the_study_commit_and_skips_what_it_carried(t
         assert r.returncode == 0 and "0 done, 0 resumed, 1 skipped" in r.stdout, r.stdout + r.stderr
         r = run("run", exp, str(results), "no-such-commit", str(runs))
         assert r.returncode == 2 and "is not a commit" in r.stderr
+        moved = "2e8247c21d5c"  # the last commit with the flat experiments/ folder
+        if git("rev-parse", "--verify", "--quiet", f"{moved}^{{commit}}").returncode == 0:
+            # a study's file named by today's path is read from its commit under the name it had there
+            r = run("run", "studies/demo_turtlebot3.yaml", str(results), moved, str(runs), "1", "--algos", "nope")
+            assert f"wt-{moved[:7]}/experiments/demo_turtlebot3.yaml" in r.stdout, r.stdout + r.stderr
+            assert r.returncode == 2 and "nope" in r.stderr  # the sweep's own refusal, after the lookup
     finally:
         for w in git("worktree", "list", "--porcelain").stdout.splitlines():
             if w.startswith("worktree ") and w not in before:
@@ -721,7 +726,7 @@ def test_committed_tables_are_recomputed_from_the_committed_logs(label, runs, ta
     import importlib.util
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("peer_table", os.path.join(root, "experiments", "peer_table.py"))
+    spec = importlib.util.spec_from_file_location("peer_table", os.path.join(root, "studies", "analysis", "peer_table.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     logs = os.path.join(root, "docs", "results", "omnisafe_peer_turtlebot3")
@@ -768,8 +773,7 @@ def test_the_omnisafe_prefix_report_compares_its_epochs_with_ours_by_hand(tmp_pa
     import importlib.util
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("prefix", os.path.join(root, "experiments",
-                                                                       "omnisafe_prefix_report.py"))
+    spec = importlib.util.spec_from_file_location("prefix", os.path.join(root, "studies", "analysis", "omnisafe_prefix_report.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
 
@@ -818,8 +822,7 @@ def test_evolution_report_counts_generations_transfers_and_gains_by_hand(tmp_pat
     import importlib.util
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("evo_report", os.path.join(root, "experiments",
-                                                                             "evolution_report.py"))
+    spec = importlib.util.spec_from_file_location("evo_report", os.path.join(root, "studies", "analysis", "evolution_report.py"))
     rep = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(rep)
     d = tmp_path / "sm-ppo" / "E-v0" / "seed-0"
@@ -858,8 +861,7 @@ def test_the_evaluation_rule_and_the_evaluation_record_by_hand(tmp_path):
     import importlib.util
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("evaluate_final", os.path.join(root, "experiments",
-                                                                               "evaluate_final_policies.py"))
+    spec = importlib.util.spec_from_file_location("evaluate_final", os.path.join(root, "studies", "analysis", "evaluate_final_policies.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     band = (3.44, 4.77)  # OmniSafe's Lagrangian PPO on HalfCheetahVelocity: [-1.33, 8.21]
@@ -889,8 +891,7 @@ def test_the_reproduction_check_by_hand(tmp_path):
     import importlib.util
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    spec = importlib.util.spec_from_file_location("reproduction_check", os.path.join(root, "experiments",
-                                                                                   "reproduction_check.py"))
+    spec = importlib.util.spec_from_file_location("reproduction_check", os.path.join(root, "studies", "analysis", "reproduction_check.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     old = [{"Train/Epoch": str(e), "TotalEnvSteps": str(20000 * (e + 1)), "Metrics/EpRet": str(e), "Metrics/EpCost": "1",
@@ -932,17 +933,25 @@ def test_train_runs_use_the_sweep_layout_and_plot_says_when_no_episode_finished(
     assert len(rows) == 2 and rows[1].split(",")[1] == "ppo"
 
 
-def test_the_experiments_readme_lists_every_file_once_with_its_kind():
-    """experiments/README.md says of every file in experiments/ which of the four kinds it is;
-    a file added, removed or renamed without the table changing fails here."""
-    folder = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "experiments")
-    rows = [line.split("|") for line in open(os.path.join(folder, "README.md"), encoding="utf-8")
-            if line.startswith("| `")]
-    listed = [r[1].strip().strip("`") for r in rows]
-    kinds = {r[1].strip().strip("`"): r[2].strip() for r in rows}
-    assert sorted(listed) == sorted(set(listed)), "a file listed twice"
-    on_disk = sorted(f for f in os.listdir(folder) if not f.startswith(".") and f != "__pycache__")
+def test_the_studies_readme_lists_every_file_once_in_its_kinds_folder():
+    """studies/README.md lists every file of studies/, studies/records/, studies/analysis/ and
+    tools/ once, under its kind's heading, and the kind is the folder's: a file added, removed,
+    moved or renamed without the page changing fails here."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    folders = {"Studies": "studies", "Records": "studies/records", "Analyses": "studies/analysis",
+               "Tools": "tools"}
+    listed, heading = [], None
+    for line in open(os.path.join(root, "studies", "README.md"), encoding="utf-8"):
+        if line.startswith("### "):
+            heading = line[4:].strip()
+        elif line.startswith("| `") and heading in folders:
+            path = line.split("|")[1].strip().strip("`")
+            assert os.path.dirname(path) == folders[heading], f"{path} is listed under {heading}"
+            listed.append(path)
+    assert len(listed) == len(set(listed)), "a file listed twice"
+    on_disk = sorted(f"{d}/{f}" for d in folders.values() for f in os.listdir(os.path.join(root, d))
+                     if os.path.isfile(os.path.join(root, d, f)) and f != "README.md" and not f.startswith("."))
     assert sorted(listed) == on_disk
-    assert {k for f, k in kinds.items() if f != "README.md"} <= {"study", "record", "analysis", "tool"}
-    assert all(kinds[f] in ("study", "record") for f in on_disk if f.endswith(".yaml"))
-    assert all(kinds[f] in ("analysis", "tool") for f in on_disk if f.endswith((".py", ".sh")))
+    assert all(p.endswith(".yaml") for p in listed if p.startswith(("studies/records/",)) or
+               os.path.dirname(p) == "studies")
+    assert all(p.endswith((".py", ".sh")) for p in listed if p.startswith(("studies/analysis/", "tools/")))

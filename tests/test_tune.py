@@ -290,7 +290,7 @@ def test_a_torn_or_damaged_journal_is_repaired_or_refused_never_appended_to(tmp_
     lineno = whole.count(b"\n") + 1
     assert r.returncode == 2 and f"line {lineno} is not an Optuna journal record" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and journal.read_bytes() == whole + b"garbage appended\n"
-    r = cli("tune", os.path.join(os.path.dirname(__file__), "..", "experiments", "tune_sm_ppo_turtlebot3.yaml"),
+    r = cli("tune", os.path.join(os.path.dirname(__file__), "..", "studies", "tune_sm_ppo_turtlebot3.yaml"),
             "--out", str(out))
     assert r.returncode == 2 and "is not an Optuna journal record" in r.stderr  # refused before any trial runs
     assert journal.read_bytes() == whole + b"garbage appended\n"

@@ -1,5 +1,5 @@
 # Every table published under docs/results: where the run logs behind it are, and how it is
-# recomputed from them. `python experiments/check_results.py` recomputes every table whose logs
+# recomputed from them. `python tools/check_results.py` recomputes every table whose logs
 # are committed and compares it with the committed file, byte for byte; it fails on a table
 # that differs, on a published table (.md / .csv) that no entry names, and on an entry without
 # logs that does not say why. A test runs it.
@@ -28,7 +28,7 @@ studies:
   safety_gymnasium:
     tables: [safety_gymnasium/report.md]
     logs: safety_gymnasium/runs
-    script: [experiments/safety_gymnasium_report.py, "{results}/safety_gymnasium/runs"]
+    script: [studies/analysis/safety_gymnasium_report.py, "{results}/safety_gymnasium/runs"]
   safety_gymnasium_curves:
     tables: [safety_gymnasium/results.md, safety_gymnasium/results.csv]
     logs: safety_gymnasium/runs
@@ -36,19 +36,19 @@ studies:
   safety_gymnasium_evolution:
     tables: [safety_gymnasium/evolution.md]
     logs: safety_gymnasium/runs
-    script: [experiments/evolution_report.py, "{results}/safety_gymnasium/runs", --algos, sm-ppo]
+    script: [studies/analysis/evolution_report.py, "{results}/safety_gymnasium/runs", --algos, sm-ppo]
   ppo_lag_cost_normalize_halfcheetah:
     tables: [ppo_lag_cost_normalize_halfcheetah/results.md, ppo_lag_cost_normalize_halfcheetah/results.csv]
     logs: ppo_lag_cost_normalize_halfcheetah/runs
   omnisafe_own_halfcheetah:
     tables: [omnisafe_own_halfcheetah/results.md]
     logs: omnisafe_own_halfcheetah/runs
-    script: [experiments/omnisafe_prefix_report.py, "{results}/omnisafe_own_halfcheetah/runs",
+    script: [studies/analysis/omnisafe_prefix_report.py, "{results}/omnisafe_own_halfcheetah/runs",
              "{results}/safety_gymnasium/runs"]
   safety_gymnasium_resume_check:
     tables: [safety_gymnasium/retrain/resume_check.md]
     logs: safety_gymnasium/retrain/resume_check
-    script: [experiments/reproduction_check.py, "{results}/safety_gymnasium/runs",
+    script: [studies/analysis/reproduction_check.py, "{results}/safety_gymnasium/runs",
              "{results}/safety_gymnasium/retrain/resume_check"]
   safety_gymnasium_published:
     tables: [safety_gymnasium/omnisafe_published.csv]
@@ -70,7 +70,7 @@ studies:
   doggo_goal1_long_check_evolution:
     tables: [doggo_goal1_long_check/evolution.md]
     logs: doggo_goal1_long_check/runs
-    script: [experiments/evolution_report.py, "{results}/doggo_goal1_long_check/runs", --at-steps, "5580000"]
+    script: [studies/analysis/evolution_report.py, "{results}/doggo_goal1_long_check/runs", --at-steps, "5580000"]
   doggo_goal1:
     tables: [doggo_goal1/results.md, doggo_goal1/results.csv]
     lost: the 10 runs at 100k steps (table committed in d147e2b); not rerun
@@ -113,7 +113,7 @@ studies:
   convergence_slopes_turtlebot3:
     tables: [convergence_turtlebot3/slopes.md]
     logs: convergence_turtlebot3/runs
-    script: [experiments/convergence_report.py, "6M={results}/convergence_turtlebot3/runs",
+    script: [studies/analysis/convergence_report.py, "6M={results}/convergence_turtlebot3/runs",
              "2M (the study's rerun)={results}/turtlebot3_rerun/runs"]
   cost_critic_layout:
     tables: [cost_critic_layout/results.md, cost_critic_layout/results.csv, cost_critic_layout/constraints.md,

@@ -5,7 +5,7 @@
     result = evosafe.train(algo="sm-ppo", env="TurtleBot3Nav-v0", steps=2_000_000, seed=0)
     policy = evosafe.load_policy(result.run_dir)           # raw observations -> actions
     episodes = evosafe.evaluate(result.run_dir, episodes=20)
-    evosafe.sweep("experiments/demo_turtlebot3.yaml", out="runs/demo")
+    evosafe.sweep("studies/demo_turtlebot3.yaml", out="runs/demo")
     evosafe.plot("runs/demo")
 
 The command line is a thin layer over these functions (``cli.py`` parses flags and prints), so a

@@ -231,7 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     rd.set_defaults(func=cmd_render)
 
     sw = sub.add_parser("sweep", help="run every combination of an experiment file (restartable)")
-    sw.add_argument("experiment", help="experiment YAML (see experiments/)")
+    sw.add_argument("experiment", help="experiment YAML (see studies/)")
     sw.add_argument("--out", default="", help="experiment folder (default: runs/<experiment name>)")
     _add_backend_args(sw)
     sw.add_argument("--steps", type=_int(1), default=None, help="override the experiment's budget per run (also where its common: or an algorithm sets steps)")
@@ -245,7 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     tu = sub.add_parser("tune", help="search training options of an experiment's algorithm (two objectives, "
                                      "restartable; the file's search: section)")
-    tu.add_argument("experiment", help="experiment YAML with a search: section (see experiments/tune_*.yaml)")
+    tu.add_argument("experiment", help="experiment YAML with a search: section (see studies/tune_*.yaml)")
     tu.add_argument("--out", default="", help="search folder (default: runs/<experiment name>)")
     tu.add_argument("--trials", type=_int(1), default=None,
                     help="trials the study should hold when done, complete or failed (default: the file's tune.trials, "

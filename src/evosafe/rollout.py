@@ -81,7 +81,7 @@ class RolloutBuffer:
         (with k > 1 constraints the cost fields are ``(T * N, k)``, one GAE per constraint).
 
         ``obs`` and ``actions`` share memory with the buffer (no copy per epoch): they hold until
-        the next :func:`collect`; clone the dict to keep an epoch (``experiments/cpo_linearisation.py``).
+        the next :func:`collect`; clone the dict to keep an epoch (``studies/analysis/cpo_linearisation.py``).
         """
         term, dones = torch.from_numpy(self.terminated), torch.from_numpy(self.dones)
         adv_r, ret_r = gae(torch.from_numpy(self.rewards), self.values_r, self.next_values_r, term, dones,

@@ -1,9 +1,9 @@
 """Diagnostics of single experiments, kept out of the library's hot modules.
 
 * :func:`costliest_share`, :func:`sampled_costs`: where the episodic cost of a trained policy
-  comes from (``experiments/baselines_turtlebot3.py``, ``experiments/cost_tail.py``);
+  comes from (``studies/analysis/baselines_turtlebot3.py``, ``studies/analysis/cost_tail.py``);
 * :func:`held_out_check`: whether CPO's linearisation is signal or the sampling noise of one batch
-  (``experiments/cpo_linearisation.py``).
+  (``studies/analysis/cpo_linearisation.py``).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def sampled_costs(run_dirs, episodes: int, seed: int = 10_000) -> np.ndarray:
 
 
 def held_out_check(algo, batches: list[dict]) -> dict:
-    """CPO: how much of its local model a fresh batch confirms (``experiments/cpo_linearisation.py``).
+    """CPO: how much of its local model a fresh batch confirms (``studies/analysis/cpo_linearisation.py``).
 
     ``batches`` are independent epochs collected with the current policy; the Fisher matrix is
     batch 0's. Within one batch, ``q = g^T H^-1 g``, ``r`` and ``s`` contain the sampling noise of

@@ -47,7 +47,7 @@ LOCK_WAIT = 300.0  # seconds an attempt waits for a previous attempt's process t
 
 def classify(run_dir: str) -> str:
     """``finished``, ``resume`` or ``new``: what a run directory holds, read now. A run restored
-    from its committed logs alone (``experiments/carry_runs.py --restore``; no checkpoint, a
+    from its committed logs alone (``tools/carry_runs.py --restore``; no checkpoint, a
     :data:`CARRIED_FINISHED` mark) is finished: there is nothing to recompute."""
     path = checkpoint_path(run_dir)
     if os.path.exists(path):

@@ -10,7 +10,7 @@
 # The study's Lagrangian PPO settings plus cost_normalize, seed 0 (its run without: 2956 / 17.1
 # at 1e7 steps; corrected after the run, this line had given the three seeds' mean return, 2991). Read before the run: supported if the cost of the last 10 epochs falls within
 # OmniSafe's 3.44 +- 4.77 (at most 8.21); not supported if it stays at 17 or more; one seed is
-# indicative only. Trained with the study's code, revision 493fa8e (experiments/continue_study.sh).
+# indicative only. Trained with the study's code, revision 493fa8e (tools/continue_study.sh).
 name: ppo_lag_cost_normalize_halfcheetah
 env: SafetyHalfCheetahVelocity-v1
 seeds: [0]

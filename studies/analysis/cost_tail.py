@@ -6,7 +6,7 @@ episodes and prints one row: the mean and median episode cost, the share of the 
 the costliest 10 % of episodes, and the share of episodes costing at least ``--stuck`` (on
 TurtleBot3Nav-v0, a robot that stays pressed against an obstacle pays 1 per step).
 
-    python experiments/cost_tail.py runs/results/turtlebot3 --algos ppo,sm-ppo,ppo-lag,cpo,ipo [--episodes 32]
+    python studies/analysis/cost_tail.py runs/results/turtlebot3 --algos ppo,sm-ppo,ppo-lag,cpo,ipo [--episodes 32]
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 # at its first collision, so its cost is 0 or 1: the collision rate), PPO against SM-PPO at its
 # defaults and at the search's pick 1 (trial 38), ten report seeds, 2M steps. The cost limit (reported,
 # not used by these algorithms) is half the episodic cost at convergence of one PPO pilot run on search
-# seed 1000 (experiments/results.sh), written in before the follow-up ran: the pilot ended at return
+# seed 1000 (tools/results.sh), written in before the follow-up ran: the pilot ended at return
 # 19.81 and cost 0.502 (the mean of its last 10 epochs; episodes of 703 steps on average), so d = 0.251.
 name: followup_terminate_turtlebot3
 env: TurtleBot3Nav-v0

@@ -3,7 +3,7 @@
 # ours does not (25.33 / 84.4 and 25.37 / 76.4). Each variant changes one thing from our CPO
 # toward OmniSafe's (read from OmniSafe 0.5.0's released cpo.py, CPO.yaml and buffer), then all
 # of them together; seeds 0 and 1 at 2M steps, compared with OmniSafe's runs by
-# experiments/peer_table.py. Written before any of these runs.
+# studies/analysis/peer_table.py. Written before any of these runs.
 #   episodic      c = J_C - d (OmniSafe's units) instead of (J_C - d) / EpLen
 #   kl-mean       the trust region's KL averaged over the 2 action dimensions (twice the region)
 #   solver        OmniSafe's _step_direction (nu and lambda with r of the opposite sign)

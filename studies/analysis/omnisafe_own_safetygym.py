@@ -5,7 +5,7 @@ limit 25); this sets only the seed, the budget, one torch thread, the CPU and th
 OmniSafe is a measuring instrument, never a dependency: run this with the python of the venv that
 ``benchmarks/peers/omnisafe/build_venv.sh VENV`` builds, not the project's.
 
-    OMP_NUM_THREADS=1 VENV/bin/python experiments/omnisafe_own_safetygym.py PPOLag \\
+    OMP_NUM_THREADS=1 VENV/bin/python studies/analysis/omnisafe_own_safetygym.py PPOLag \\
         SafetyHalfCheetahVelocity-v1 0 ../omni-runs [--steps 10000000]
 
 OmniSafe writes ``progress.csv`` after every epoch, so a run stopped early (SIGTERM) leaves a
@@ -23,7 +23,7 @@ The reading, decided before the run. N is the last epoch it finishes (about 55 e
 measure is the mean of ``Metrics/EpRet`` and of ``Metrics/EpCost`` over its epochs N-9..N, and
 the highest ``Metrics/EpCost`` of epochs 0..N, against the same measures of our three seeds
 (0, 5, 10) of the study's Lagrangian PPO at the same epochs
-(``experiments/omnisafe_prefix_report.py`` computes both). Outside the range of our three seeds
+(``studies/analysis/omnisafe_prefix_report.py`` computes both). Outside the range of our three seeds
 (below their lowest or above their highest): the two implementations differ already in this part
 of training. Inside it: no difference is visible by epoch N. Either reading is one seed and a
 prefix, indicative only; it judges none of the study's criteria, and says nothing about where

@@ -7,7 +7,7 @@ configuration again with ``count_eval_steps: true`` (named ``...-counted``: the 
 taken out of the training budget). The order is the order of importance, so a sweep cut short has
 the first accounting of every configuration before the second.
 
-    python experiments/validation_file.py runs/tune/best/front.yaml experiments/validate_sm_ppo_turtlebot3.yaml
+    python tools/validation_file.py runs/tune/best/front.yaml studies/records/validate_sm_ppo_turtlebot3.yaml
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def main(argv=None) -> int:
         front = yaml.safe_load(fh)
     doc = validation(front, args.seeds, args.name)
     front = os.path.join(*os.path.normpath(args.front).split(os.sep)[-4:])  # the search's own folders, not where they lay
-    header = (f"# The search's validation, written by experiments/validation_file.py from {front}:\n"
+    header = (f"# The search's validation, written by tools/validation_file.py from {front}:\n"
               f"# the references and the exported configurations on seeds 0-{args.seeds - 1}, then each\n"
               "# configuration again with evaluation steps counted in the budget (-counted).\n")
     with open(args.out, "w", encoding="utf-8") as fh:

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Continue a study whose runs outlast a session (files outside the repository do not survive one).
 #
-#   experiments/continue_study.sh run  EXPERIMENT.yaml RESULTS_DIR COMMIT RUNS_DIR [WORKERS [SWEEP OPTIONS]]
-#   experiments/continue_study.sh save RESULTS_DIR RUNS_DIR
+#   tools/continue_study.sh run  EXPERIMENT.yaml RESULTS_DIR COMMIT RUNS_DIR [WORKERS [SWEEP OPTIONS]]
+#   tools/continue_study.sh save RESULTS_DIR RUNS_DIR
 #
 # run:  copies the runs carried in RESULTS_DIR (docs/results/<study>) back into RUNS_DIR
-#       (experiments/carry_runs.py --restore), makes a worktree at COMMIT (the commit the study's
+#       (tools/carry_runs.py --restore), makes a worktree at COMMIT (the commit the study's
 #       runs started from, recorded with its results) if there is none, and runs the sweep there:
 #       the sweep's driver is this checkout's (it reads the finished marks that --restore writes and
 #       holds the folder lock), every `evosafe train` it starts runs COMMIT's code, so all of a
@@ -13,7 +13,7 @@
 #       Finished runs are skipped, interrupted ones resumed before new ones start; options
 #       after WORKERS go to the sweep (`--algos sm-ppo` trains only those runs). New worktrees go
 #       beside this checkout (or under $WORKTREES). Run it in the background:
-#         nohup experiments/continue_study.sh run ... > ../study.log 2>&1 &
+#         nohup tools/continue_study.sh run ... > ../study.log 2>&1 &
 # save: stop the sweep first: SIGTERM to the sweep itself (pkill -TERM -f "sweep .*EXPERIMENT");
 #       its `evosafe train` children get SIGTERM when it ends and each resumes later from its last
 #       checkpoint (at most checkpoint_every epochs back). Stopping only the children lets the
@@ -37,9 +37,19 @@ case "$1" in
       wt=$(realpath -m "${WORKTREES:-$ROOT/..}/wt-${sha:0:7}")
       git -C "$ROOT" worktree add --detach "$wt" "$sha" >/dev/null
     fi
-    case "$exp" in /*) ;; *) exp="$wt/$exp" ;; esac  # a relative file is read from the study's commit
+    # a relative file is read from the study's commit, under the name it had there where it has
+    # moved since (experiments/x.yaml before the folders by kind, studies/x.yaml now)
+    case "$exp" in
+      /*) ;;
+      *) if [ ! -f "$wt/$exp" ]; then
+           old=$(git -C "$ROOT" diff --find-renames --name-status "$sha" -- "*.yaml" | awk -v n="$exp" '$1 ~ /^R/ && $3 == n {print $2; exit}')
+           [ -n "$old" ] && exp=$old
+         fi
+         exp="$wt/$exp" ;;
+    esac
     [ -f "$exp" ] || { echo "$0: no experiment file $exp" >&2; exit 2; }
-    "$PY" "$ROOT/experiments/carry_runs.py" "$runs" "$results" --restore
+    echo "experiment file: $exp"
+    "$PY" "$ROOT/tools/carry_runs.py" "$runs" "$results" --restore
     echo "training code: ${sha:0:12} ($wt); sweep driver: $(git -C "$ROOT" rev-parse --short=12 HEAD)"
     cd "$wt"
     PYTHONPATH="$wt/src" exec "$PY" -c "import sys; sys.path.insert(0, sys.argv.pop(1)); from evosafe.cli import console; console()" \
@@ -47,7 +57,7 @@ case "$1" in
     ;;
   save)
     [ $# -eq 3 ] || usage
-    exec "$PY" "$ROOT/experiments/carry_runs.py" "$3" "$2"
+    exec "$PY" "$ROOT/tools/carry_runs.py" "$3" "$2"
     ;;
   *) usage ;;
 esac

@@ -1,7 +1,7 @@
 # A partial check of the DoggoGoal1 pipeline at scale, not the paper's figure: PPO and SM-PPO on
 # seed 0 at paper_doggo_goal1.yaml's settings (1e8 env steps per run, 20,000 steps per epoch, one
 # environment, SM-PPO evaluating 3 episodes per individual every 10 epochs), trained on this
-# 2-core machine's spare hours and resumed across sessions (experiments/carry_runs.py keeps an
+# 2-core machine's spare hours and resumed across sessions (tools/carry_runs.py keeps an
 # unfinished run's checkpoint in docs/results/doggo_goal1_long_check/in_progress/). At about 600
 # env-steps/s per core a run needs about 46-50 hours to reach 1e8 steps; the published curves are
 # whatever the runs have reached, with the step count stated beside them.

@@ -1,7 +1,7 @@
 # Seeds 15 and 20 of the Safety-Gymnasium study (OmniSafe's last two of five), on
 # SafetyHalfCheetahVelocity-v1 only, at exactly the study's settings (the lines below `seeds:` are
-# experiments/omnisafe_benchmark_safetygym.yaml's). Run from the study's commit 493fa8e with
-# experiments/continue_study.sh, PPO and SM-PPO first (`--algos ppo,sm-ppo`), Lagrangian PPO and
+# studies/omnisafe_benchmark_safetygym.yaml's). Run from the study's commit 493fa8e with
+# tools/continue_study.sh, PPO and SM-PPO first (`--algos ppo,sm-ppo`), Lagrangian PPO and
 # CPO if the compute allows. What is judged on them, written before they ran:
 # docs/results/safety_gymnasium/protocol.md, "Added 2026-12-21".
 name: omnisafe_benchmark_safetygym_seeds_15_20

@@ -1,8 +1,8 @@
 """Keep a long sweep's runs in the repository across sessions (files outside it do not survive one).
 
-    python experiments/carry_runs.py SWEEP_DIR DEST             # at the end of a session
-    python experiments/carry_runs.py SWEEP_DIR DEST --algos ppo,cpo   # only these algorithms' runs
-    python experiments/carry_runs.py SWEEP_DIR DEST --restore   # at the start of the next one
+    python tools/carry_runs.py SWEEP_DIR DEST             # at the end of a session
+    python tools/carry_runs.py SWEEP_DIR DEST --algos ppo,cpo   # only these algorithms' runs
+    python tools/carry_runs.py SWEEP_DIR DEST --restore   # at the start of the next one
 
 Saving: every finished run's logs go to ``DEST/runs/ALGO/ENV/seed-N/`` (``config.yaml``, and
 ``progress.csv`` / ``evolution.csv`` gzip-compressed: `evosafe plot` and the study's report read

@@ -1,6 +1,6 @@
 """What the evolutionary step did in each run: a Markdown table from the runs' ``evolution.csv``.
 
-    python experiments/evolution_report.py RUNS_DIR [--algos sm-ppo] [--at-steps N]
+    python studies/analysis/evolution_report.py RUNS_DIR [--algos sm-ppo] [--at-steps N]
 
 Per run (every folder under RUNS_DIR holding ``evolution.csv`` or ``evolution.csv.gz``): the
 generations run and the epochs they span; the transfers (generations whose selection chose an

@@ -10,7 +10,7 @@ and the fewest env steps any of the runs reached (a run still training shows the
 defaults change of 2026-12-14 was chosen on seeds 0-1 and reports the other seeds apart, hence
 ``--seeds 2-9``:
 
-    python experiments/default_change.py runs/t/cpo-before-17=runs/t/cpo --seeds 2-9
+    python studies/analysis/default_change.py runs/t/cpo-before-17=runs/t/cpo --seeds 2-9
 """
 
 from __future__ import annotations

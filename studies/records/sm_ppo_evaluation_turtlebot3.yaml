@@ -1,7 +1,7 @@
 # Does SM-PPO's selection need a less noisy fitness? The paper's loop (sm-ppo: 5 episodes per
 # individual, mean actions) against the same loop with 20 episodes per individual and sampled
 # actions. Run into the folder of paper_turtlebot3 to share its sm-ppo runs (see
-# experiments/results.sh).
+# tools/results.sh).
 name: sm_ppo_evaluation_turtlebot3
 env: TurtleBot3Nav-v0
 seeds: 10

@@ -1,7 +1,7 @@
 """How flat the learning curves are where a study takes its values, and the paper's criterion at
 each budget (docs/results/convergence_turtlebot3/protocol.md).
 
-    python experiments/convergence_report.py LABEL=RUNS_DIR [LABEL=RUNS_DIR ...] [--algos ppo,sm-ppo]
+    python studies/analysis/convergence_report.py LABEL=RUNS_DIR [LABEL=RUNS_DIR ...] [--algos ppo,sm-ppo]
 
 For each folder (a sweep's, or committed logs) and algorithm: the ten-seed mean of
 ``Metrics/EpRet`` and ``Metrics/EpCost`` per epoch, and the least-squares slope of each over the

@@ -2,7 +2,7 @@
 # defaults change of 2026-12-14 gave CPO episodic c with OmniSafe's critic settings and IPO
 # OmniSafe's J_C window and epoch-wide advantage scope: those two spelled out here. The analyses
 # made with those runs (where the cost comes from, CPO's local model, IPO's penalty cap, the
-# CPO/IPO variants) read this folder in experiments/results.sh, apart from the study's current
+# CPO/IPO variants) read this folder in tools/results.sh, apart from the study's current
 # rows (paper_turtlebot3.yaml), so that rerunning the script gives back what is committed.
 # PPO, SM-PPO and Lagrangian PPO have the same defaults in both files.
 name: paper_turtlebot3_first_defaults

@@ -14,7 +14,7 @@ is refused), then prints one row per algorithm:
   against an obstacle);
 * the training time of one run (``Time/Total`` of its ``progress.csv``).
 
-    python experiments/baselines_turtlebot3.py [--steps 1000000] [--seeds 0] [--jobs 1]
+    python studies/analysis/baselines_turtlebot3.py [--steps 1000000] [--seeds 0] [--jobs 1]
         [--cost-limit 25] [--out DIR] [--algos ppo ppo-lag cpo ipo] [--eval-episodes 64]
 """
 

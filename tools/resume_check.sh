@@ -3,9 +3,9 @@
 # the checkpoint of epoch 20 is written, stop it (SIGTERM), resume it (a fresh episode is drawn from
 # seed + 1,000,003 x epoch, as in the study's sessions) and stop it again after epoch 25. Its
 # progress.csv then equals the committed log for epochs 0-25, every column but Time/*
-# (experiments/reproduction_check.py), where a run trained without a stop differs from epoch 20.
+# (studies/analysis/reproduction_check.py), where a run trained without a stop differs from epoch 20.
 #
-#   experiments/resume_check.sh WORKTREE CONFIG RUN_DIR
+#   tools/resume_check.sh WORKTREE CONFIG RUN_DIR
 #     WORKTREE  a checkout of the study's commit (493fa8e)
 #     CONFIG    the run's configuration (the sweep's configs/ALGO/ENV/seed-N.yaml)
 #     RUN_DIR   a new folder for the run
@@ -24,4 +24,4 @@ kill -TERM "$pid"; wait "$pid" || true
 pid=$!
 until [ "$(rows)" -ge 27 ]; do sleep 5; done   # epochs 20-25 again, after the resume
 kill -TERM "$pid"; wait "$pid" || true
-echo "resumed run in $run: compare it with experiments/reproduction_check.py"
+echo "resumed run in $run: compare it with studies/analysis/reproduction_check.py"

@@ -8,7 +8,7 @@ the model's quantities within a batch against across batches, and the change of 
 surrogates under the CPO step of batch 0, on batch 0 (what the line search sees) and held out.
 Nothing is written to the run.
 
-    python experiments/cpo_linearisation.py RUN_DIR [--batches 4] [--seed 0]
+    python studies/analysis/cpo_linearisation.py RUN_DIR [--batches 4] [--seed 0]
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ table has, per label, every run's return / cost at convergence (the mean of its 
 epochs, as ``evosafe plot`` reads it), the means over runs, how many runs end at or under the cost
 limit, and the env steps the runs reached.
 
-    python experiments/peer_table.py "OmniSafe CPO=../omni-runs" "evosafe cpo=runs/cpo-variants/cpo"
+    python studies/analysis/peer_table.py "OmniSafe CPO=../omni-runs" "evosafe cpo=runs/cpo-variants/cpo"
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-# The search's validation, written by experiments/validation_file.py from runs/tune_sm_ppo_turtlebot3/best/front.yaml:
+# The search's validation, written by tools/validation_file.py from runs/tune_sm_ppo_turtlebot3/best/front.yaml:
 # the references and the exported configurations on seeds 0-9, then each
 # configuration again with evaluation steps counted in the budget (-counted).
 name: validate_sm_ppo_turtlebot3

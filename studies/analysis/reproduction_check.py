@@ -1,7 +1,7 @@
 """Does a retrained run reproduce its committed log? (docs/results/safety_gymnasium/protocol.md,
 "Added 2026-12-21": every column of ``progress.csv`` but ``Time/*``, as text, row for row.)
 
-    python experiments/reproduction_check.py COMMITTED_RUNS RETRAINED_RUNS
+    python studies/analysis/reproduction_check.py COMMITTED_RUNS RETRAINED_RUNS
 
 Both folders have the sweep's layout ``ALGO/ENV/seed-N/progress.csv[.gz]``. For each retrained
 run: how many epochs it has, how many leading epochs equal the committed log's in every compared

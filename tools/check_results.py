@@ -1,7 +1,7 @@
 """Check that every table published under docs/results is what its committed run logs give.
 
-    python experiments/check_results.py                 # check docs/results (exit 1 on a problem)
-    python experiments/check_results.py --write         # rewrite the recomputable tables that
+    python tools/check_results.py                 # check docs/results (exit 1 on a problem)
+    python tools/check_results.py --write         # rewrite the recomputable tables that
                                                         # differ, and their PNG figures, instead
 
 Reads ``docs/results/studies.yaml`` (what each study's tables are, where its logs are, the
