@@ -24,7 +24,7 @@ def test_the_site_builds_strictly_with_the_api_reference_and_every_option(tmp_pa
     api = (site / "api" / "index.html").read_text()
     for name in ("make_env", "train", "load_policy", "evaluate", "sweep", "tune", "plot", "config.TrainConfig",
                  "config.make_config", "trainer.Trainer", "algos.ppo.PPO", "algos.cpo.cpo_dual",
-                 "evolution.step.EvolutionStep"):
+                 "evolution.step.EvolutionStep", "callbacks.Callback", "evolution.callback.EvolutionCallback"):
         assert f'id="evosafe.{name}"' in api, name
     text = re.sub(r"<[^>]+>", "", api)
     # the docstrings' Sphinx roles read as code, not as ":func:" text; no dataclass field() calls

@@ -345,7 +345,7 @@ def test_the_trainer_transfers_the_chosen_individual(tmp_path, tau):
 
     t.evolution.evaluate = evaluate
     assert any(p in t.algo.opt.state for p in t.algo.actor_params)
-    gen = t.evolve(None)
+    gen = t.callbacks[0].evolve(t, None)
     assert gen.chosen == 2
     for n, p in actor.named_parameters():
         want = tau * seen[0][n][2] + (1 - tau) * before[n]
@@ -355,7 +355,7 @@ def test_the_trainer_transfers_the_chosen_individual(tmp_path, tau):
     assert all(p in t.algo.opt.state for p in t.algo.critic_params)
     after = {n: p.detach().clone() for n, p in actor.named_parameters()}
     t.algo.opt.state[t.algo.actor_params[0]]["marker"] = 1  # an optimiser state that must survive
-    gen = t.evolve(None)
+    gen = t.callbacks[0].evolve(t, None)
     assert gen.chosen is None and gen.winner is None
     for n, p in actor.named_parameters():
         assert torch.equal(p, after[n]), n

@@ -281,3 +281,50 @@ def test_trains_on_safety_gymnasium(tmp_path):
                     batch_size=50, update_iters=1, env_options={})
     row = t.train(progress=False)
     assert row["TotalEnvSteps"] == 200 and t.agent.actor[0].in_features == 60
+
+
+def test_a_users_callback_sees_every_step_adds_its_columns_and_resumes(tmp_path):
+    """A callback appended to Trainer.callbacks: its on_step sees every env step of the rollout
+    (4 envs x 64 steps = 256 observations an epoch), its columns reach progress.csv, its state
+    goes into the checkpoint under its key and comes back on a resume."""
+    from evosafe.callbacks import Callback
+    from evosafe.logging import read_rows
+
+    class Count(Callback):
+        key = "count"
+
+        def __init__(self):
+            self.seen = 0
+            self.unsafe = 0.0
+
+        def on_step(self, obs, cost):
+            assert obs.shape[0] == cost.shape[0] == 4
+            self.seen += len(obs)
+            self.unsafe += float(np.sum(cost))
+
+        def after_update(self, trainer, data):
+            return {"User/Seen": self.seen, "User/Samples": len(data["obs"])}
+
+        def state_dict(self):
+            return {"seen": self.seen, "unsafe": self.unsafe}
+
+        def load_state_dict(self, s):
+            self.seen, self.unsafe = s["seen"], s["unsafe"]
+
+    t = new_trainer(tmp_path, steps=512, checkpoint_every=1)
+    cb = Count()
+    t.callbacks.append(cb)
+    t.train(progress=False)
+    rows = read_rows(str(tmp_path / "run" / "progress.csv"))
+    assert [float(r["User/Seen"]) for r in rows] == [256.0, 512.0]
+    assert [float(r["User/Samples"]) for r in rows] == [256.0, 256.0]  # the epoch's batch, after the update
+    state = ckpt.load(ckpt.checkpoint_path(str(tmp_path / "run")))
+    assert state["count"] == {"seen": 512, "unsafe": cb.unsafe} and state["evolution"] is None
+    from evosafe import run_state
+
+    again = Trainer(t.cfg)  # as a resume does: build the trainer, then restore each callback by its key
+    other = Count()
+    again.callbacks.append(other)
+    run_state.restore(again, state)
+    assert other.seen == 512 and other.unsafe == cb.unsafe and again.epoch == 2
+    again.close()

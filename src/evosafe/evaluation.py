@@ -34,7 +34,8 @@ def load_agent(run_dir: str):
     cfg = saved_config(dict(state["config"]))
     if is_run_dir(run_dir):  # the options first: they say whether the environment below is the run's
         check_belongs(state, load_run_config(run_dir), None, path)
-    from .trainer import run_spaces, trained_costs
+    from .run_state import run_spaces
+    from .trainer import trained_costs
 
     env = make_env(cfg.env, num_envs=1, seed=0, **cfg.env_options)
     spaces = run_spaces(env)

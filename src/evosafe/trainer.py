@@ -1,39 +1,39 @@
-"""The one trainer: rollout -> update -> (evolution step) -> log -> checkpoint, epoch after epoch.
+"""The one trainer: rollout -> update -> callbacks (the evolutionary step) -> log -> checkpoint,
+epoch after epoch.
 
-The run directory it writes into, and the lock that makes it the directory's one owner, are
-:mod:`evosafe.rundir`'s; where each epoch's row goes (progress.csv, TensorBoard, the progress
-bar) is :class:`~evosafe.logging.EpochLogs`'; the row's columns come from the episode log
-(:class:`~evosafe.rollout.EpisodeLog`), the algorithm's update
-(:func:`~evosafe.algos.ppo.update_columns`), the evolutionary step and :mod:`evosafe.metrics`
-(the critics' values). The checkpoint (``checkpoints/latest.pt``) holds everything needed to
-continue bit for bit: weights, optimiser states, normalisation statistics, RNG states, counters,
-and the environments' own state where the task can save it (TurtleBot3Nav can;
-Safety-Gymnasium's MuJoCo tasks cannot, so a resumed run there starts fresh episodes, seeded
-from the run's seed and epoch).
+Each job has its place: building the run is :class:`Trainer`'s ``__init__``; the run directory
+and its lock are :mod:`evosafe.rundir`'s; the checkpoint's content, its restore and the resume
+are :mod:`evosafe.run_state`'s; where each epoch's row goes (progress.csv, TensorBoard, the
+progress bar) is :class:`~evosafe.logging.EpochLogs`'; the row's columns come from the episode
+log (:class:`~evosafe.rollout.EpisodeLog`), the algorithm's update
+(:func:`~evosafe.algos.ppo.update_columns`), the callbacks (:mod:`evosafe.callbacks`: the
+evolutionary step with its transfer, :class:`~evosafe.evolution.callback.EvolutionCallback`) and
+:mod:`evosafe.metrics` (the critics' values). What is left here is the loop.
 """
 
 from __future__ import annotations
 
 import os
 import time
-import warnings
 
 import numpy as np
 import torch
 from threadpoolctl import threadpool_limits
 
 from . import checkpoint as ckpt
-from .checkpoint import checkpoint_path
+from . import run_state
 from .agent import Agent
 from .algos import get_algo
-from .config import EvolutionOptions, TrainConfig, make_config
+from .callbacks import step_hooks
+from .checkpoint import checkpoint_path
+from .config import EvolutionOptions, TrainConfig
 from .envs import make_env
 from .errors import EvosafeError, NonFinite, TrainingStopped
 from .logging import CSVLog, EpochLogs
 from .memory import check_fits
 from .metrics import value_columns
 from .rollout import EpisodeLog, RolloutBuffer, collect
-from .rundir import CSV_LOGS, check_belongs, load_run_config, owned_run
+from .rundir import CSV_LOGS, owned_run
 
 
 def use_threads(n: int) -> None:
@@ -44,31 +44,6 @@ def use_threads(n: int) -> None:
     n = max(1, min(n, os.cpu_count() or 1))  # a run resumed on a smaller machine: its cores, not more
     torch.set_num_threads(n)
     threadpool_limits(n, user_api="blas")
-
-
-def run_spaces(env) -> dict:
-    """The shapes a checkpoint is written for: observation and action, and the names of the
-    constraints where the task emits several (a run with one cost records none, as always)."""
-    out = {"obs": list(env.single_observation_space.shape), "act": list(env.single_action_space.shape)}
-    names = tuple(getattr(env, "cost_names", ("cost",)))
-    if len(names) > 1:
-        out["costs"] = list(names)
-    return out
-
-
-def check_log_covers(run_dir: str, epoch: int) -> None:
-    """Before a resume changes anything: ``progress.csv`` must hold a row for every epoch the
-    checkpoint has trained (0 .. epoch - 1; rows after them are about to be recomputed, a row
-    written twice is kept once); a log with a gap cannot be repaired from the checkpoint."""
-    from .logging import read_rows
-
-    path = os.path.join(run_dir, "progress.csv")
-    have = {int(float(r["Train/Epoch"])) for r in read_rows(path)} if os.path.exists(path) else set()
-    missing = sorted(set(range(epoch)) - have)
-    if missing:
-        span = f"epoch {missing[0]}" if len(missing) == 1 else f"epochs {missing[0]}-{missing[-1]} ({len(missing)} rows)"
-        raise EvosafeError(f"{path} lacks {span} of the {epoch} its checkpoint has trained; restore the run's "
-                           "progress.csv or train anew")
 
 
 def trained_costs(cfg: TrainConfig, names) -> tuple:
@@ -98,9 +73,10 @@ class Trainer:
 
     ``cfg``: a validated :class:`~evosafe.config.TrainConfig`. :meth:`resume` rebuilds a trainer
     from a run directory's checkpoint, :meth:`train` runs the remaining epochs, :meth:`save`
-    writes the checkpoint; ``hooks`` are called after every rollout step with the raw
-    observations and their costs (the evolutionary step's cost buffer is filled by one). :func:`evosafe.train` is
-    the way in for a user; this class is the way in for one who changes the loop.
+    writes the checkpoint; ``callbacks`` (:class:`~evosafe.callbacks.Callback`) see every rollout
+    step and every epoch after the update (the evolutionary step is the first, when ``evolve``
+    is set; ``evolution`` is its :class:`~evosafe.evolution.EvolutionStep`). :func:`evosafe.train`
+    is the way in for a user; this class is the way in for one who changes the loop.
     """
 
     def __init__(self, cfg: TrainConfig):
@@ -130,42 +106,22 @@ class Trainer:
         self.elapsed = 0.0
         self.obs, _ = self.env.reset()
         self.rng = np.random.default_rng(cfg.seed)  # exploration noise of the rollouts
-        self.hooks = []  # called after every rollout step with (raw_obs, cost)
-        self.evolution = self.evolution_log = None
+        self.callbacks = []
+        self.evolution = None
         self.resumed = False
         if cfg.evolve != "none":
             from .evolution import EvolutionStep
+            from .evolution.callback import EvolutionCallback
 
             self.evolution = EvolutionStep(cfg.section(EvolutionOptions), self.agent, cfg.seed, cfg.env,
                                            cfg.env_options, obs_dim)
-            self.hooks.append(self.evolution.hook)
+            self.callbacks.append(EvolutionCallback(self.evolution, cfg.transfer_tau, cfg.run_dir))
 
     @classmethod
     def resume(cls, run_dir: str, steps: int | None = None) -> "Trainer":
         """The run in ``run_dir`` as its checkpoint left it, to be continued by :meth:`run`
-        (``steps``: a new budget; the only option that may change). Refuses a checkpoint that
-        is missing, damaged or written for another run."""
-        cfg = load_run_config(run_dir)
-        if steps is not None and steps != cfg.steps:
-            cfg = make_config({**cfg.to_dict(), "steps": steps})
-        path = checkpoint_path(run_dir)
-        if not os.path.exists(path):
-            raise EvosafeError(f"{run_dir} has no checkpoint to resume from (expected {path})")
-        state = ckpt.load(path)
-        trained = int(state["total_steps"])
-        if steps is not None and steps < trained:
-            raise EvosafeError(f"--steps {steps} is below the {trained:,} steps this run has trained already; give at "
-                               f"least {trained:,} (the weights cannot be taken back to fewer)")
-        check_log_covers(run_dir, int(state["epoch"]))
-        trainer = cls(cfg)
-        try:
-            trainer.check_belongs(state, path)
-            trainer.load_state_dict(state)
-        except BaseException:
-            trainer.close()
-            raise
-        trainer.resumed = True
-        return trainer
+        (``steps``: a new budget; the only option that may change): :func:`evosafe.run_state.resume`."""
+        return run_state.resume(cls, run_dir, steps)
 
     def run(self, progress: bool = False, say=lambda _msg: None) -> dict:
         """Own the run directory (:func:`~evosafe.rundir.owned_run`: its lock, ``config.yaml``
@@ -189,52 +145,12 @@ class Trainer:
     def finished(self) -> bool:
         return self.budget_used() + self.cfg.steps_per_epoch > self.cfg.steps and self.epoch > 0
 
-    # -- checkpoints --------------------------------------------------------------------------
+    # -- checkpoints: evosafe.run_state ------------------------------------------------------
     def state_dict(self, finished: bool = False) -> dict:
-        try:
-            env_state = ckpt.arrays_to_tensors(self.env.get_state())
-        except NotImplementedError:
-            env_state = None
-        return {
-            "format": ckpt.FORMAT,
-            "config": self.cfg.to_dict(),
-            "spaces": self.spaces(),
-            "epoch": self.epoch,
-            "total_steps": self.total_steps,
-            "elapsed": self.elapsed,
-            "finished": finished,
-            "agent": self.agent.state_dict(),
-            "algo": self.algo.state_dict(),
-            "episodes": self.episodes.state_dict(),
-            "torch_rng": torch.get_rng_state(),
-            "numpy_rng": self.rng.bit_generator.state,
-            "obs": torch.from_numpy(self.obs.copy()),
-            "env": env_state,
-            "evolution": self.evolution.state_dict() if self.evolution else None,
-        }
-
-    def spaces(self) -> dict:
-        return run_spaces(self.env)
-
-    def check_belongs(self, s: dict, path: str) -> None:
-        """Refuse a checkpoint written for another run (:func:`~evosafe.rundir.check_belongs`)."""
-        check_belongs(s, self.cfg, self.spaces(), path)
+        return run_state.capture(self, finished)
 
     def load_state_dict(self, s: dict) -> None:
-        self.epoch, self.total_steps, self.elapsed = s["epoch"], s["total_steps"], s["elapsed"]
-        self.agent.load_state_dict(s["agent"])
-        self.algo.load_state_dict(s["algo"])
-        self.episodes.load_state_dict(s["episodes"])
-        if self.evolution:
-            self.evolution.load_state_dict(s["evolution"])
-        torch.set_rng_state(s["torch_rng"])
-        self.rng.bit_generator.state = s["numpy_rng"]
-        if s["env"] is not None:
-            self.env.set_state(ckpt.tensors_to_arrays(s["env"]))
-            self.obs = s["obs"].numpy().copy()
-        else:
-            warnings.warn(f"{self.cfg.env} cannot restore its episode state: resuming with fresh episodes")
-            self.obs, _ = self.env.reset(seed=self.cfg.seed + 1_000_003 * self.epoch)
+        run_state.restore(self, s)
 
     def check_finite(self) -> None:
         """Weights, normaliser statistics and optimiser moments after an epoch's update (and
@@ -279,36 +195,21 @@ class Trainer:
             self.close()
         return row
 
-    def evolve(self, rollout_obs: torch.Tensor):
-        """One generation of the evolutionary step (steps 1-6), then step 7, the transfer: the chosen
-        individual is transferred into the agent (``transfer_tau`` < 1: a soft update) and the
-        policy's Adam moments, which belonged to the old weights, are reset. The generation's
-        row goes to ``evolution.csv``."""
-        from .evolution import transfer
-
-        gen = self.evolution.run(self.epoch, rollout_obs)
-        if gen.chosen is not None:
-            transfer(self.agent.actor, gen.winner, self.cfg.transfer_tau)
-            self.algo.reset_actor_optimizer()
-        if self.evolution_log is None:
-            self.evolution_log = CSVLog(os.path.join(self.cfg.run_dir, "evolution.csv"))
-        self.evolution_log.write(gen.row())
-        return gen
-
     def close(self) -> None:
-        """Close the environments (the training one, the population's)."""
+        """Close the environments (the training one, the population's) and the callbacks."""
         self.env.close()
-        if self.evolution:
-            self.evolution.close()
+        for cb in self.callbacks:
+            cb.close()
 
     def run_epoch(self) -> dict:
-        """One epoch: the rollout, the algorithm's update, the evolutionary step when due; its
-        progress.csv row."""
+        """One epoch: the rollout, the algorithm's update, the callbacks (the evolutionary step
+        when due); its progress.csv row."""
         cfg = self.cfg
         t0 = time.perf_counter()
         frac = max(0.0, 1.0 - self.budget_used() / cfg.steps) if cfg.linear_lr_decay else 1.0
         self.algo.set_lr_fraction(frac)
-        self.obs = collect(self.env, self.agent, self.buf, self.obs, self.episodes, self.rng, self.hooks)
+        self.obs = collect(self.env, self.agent, self.buf, self.obs, self.episodes, self.rng,
+                           step_hooks(self.callbacks))
         t1 = time.perf_counter()
         self.total_steps += cfg.steps_per_epoch
         data = self.buf.finish(cfg)
@@ -321,9 +222,8 @@ class Trainer:
             estimate = (self.episodes.constraint_costs(cfg.constraint_estimate), estimate[1])
         row.update(self.algo.begin_epoch(*estimate))
         row.update(self.algo.update(data))
-        if self.evolution:
-            gen = self.evolve(data["obs"]) if self.evolution.ready(self.epoch) else None
-            row.update(self.evolution.progress_columns(gen))
+        for cb in self.callbacks:
+            row.update(cb.after_update(self, data))
         self.check_finite()
         t2 = time.perf_counter()
         self.epoch += 1
