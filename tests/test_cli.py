@@ -124,9 +124,15 @@ def test_an_option_given_twice_is_refused_in_one_line(tmp_path, capsys):
     for argv, flag in ((["train", "--seed", "1", "--seed", "2", "--run-dir", str(tmp_path / "r")], "--seed"),
                        (["train", "--tensorboard", "false", "--tensorboard=true", "--run-dir", str(tmp_path / "r")],
                         "--tensorboard"),
-                       (["eval", str(tmp_path), "--episodes", "2", "--episodes=3"], "--episodes")):
+                       (["eval", str(tmp_path), "--episodes", "2", "--episodes=3"], "--episodes"),
+                       # an abbreviation is the option it abbreviates, as argparse reads it
+                       (["train", "--see", "1", "--seed", "2", "--run-dir", str(tmp_path / "r")],
+                        "--seed is given twice (as --see and --seed)"),
+                       (["train", "--cost-limit", "-5", "--cost-lim=3", "--run-dir", str(tmp_path / "r")],
+                        "--cost-limit is given twice (as --cost-limit and --cost-lim)")):
         with pytest.raises(SystemExit) as e:
             main(argv)
         err = capsys.readouterr().err
-        assert e.value.code == 2 and f"{flag} is given twice" in err and len(err.strip().splitlines()) == 1, err
+        said = flag if "given twice" in flag else f"{flag} is given twice"
+        assert e.value.code == 2 and said in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "r").exists()

@@ -178,13 +178,26 @@ class _Parser(argparse.ArgumentParser):
         for token in (sys.argv[1:] if args is None else args):
             if token == "--":
                 break
-            action = self._option_string_actions.get(token.split("=", 1)[0]) if token.startswith("-") else None
+            action = self._action_of(token)
             if action is None or isinstance(action, (argparse._HelpAction, argparse._VersionAction)):
                 continue
+            given = token.split("=", 1)[0]
             if id(action) in seen:
-                self.error(f"{seen[id(action)]} is given twice; give it once")
-            seen[id(action)] = token.split("=", 1)[0]
+                name = max(action.option_strings, key=len)
+                spelt = "" if seen[id(action)] == given == name else f" (as {seen[id(action)]} and {given})"
+                self.error(f"{name} is given twice{spelt}; give it once")
+            seen[id(action)] = given
         return super().parse_known_args(args, namespace)
+
+    def _action_of(self, token: str):
+        """The option a token names, as argparse reads it: ``--seed``, ``--seed=3`` and an
+        abbreviation such as ``--se`` are the same option; a value (``3``, ``-0.5``) is none."""
+        if not token.startswith("-"):
+            return None
+        found = self._parse_optional(token)  # Python 3.11: a tuple; later releases: a list of them
+        if isinstance(found, list):
+            found = found[0] if len(found) == 1 else None
+        return found[0] if found else None
 
 
 def build_parser() -> argparse.ArgumentParser:
