@@ -1,4 +1,5 @@
-"""The NumPy update (update_backend: numpy) against torch autograd: gradients, whole updates, training."""
+"""The NumPy update (update_backend: numpy) and the compiled one (numba) against torch autograd:
+gradients, whole updates, training."""
 
 import copy
 
@@ -13,8 +14,8 @@ from evosafe.algos.ppo_numpy import NumpyPPOUpdate
 from evosafe.config import make_config
 
 
-def setup(algo="ppo-lag", seed=0, n=256, obs_dim=7, act_dim=3, **opts):
-    cfg = make_config({"algo": algo, "seed": seed, "batch_size": 32, "update_backend": "numpy", **opts})
+def setup(algo="ppo-lag", seed=0, n=256, obs_dim=7, act_dim=3, backend="numpy", **opts):
+    cfg = make_config({"algo": algo, "seed": seed, "batch_size": 32, "update_backend": backend, **opts})
     torch.manual_seed(seed)
     agent = Agent(obs_dim, act_dim, cfg)
     with torch.no_grad():  # a policy away from its initialisation: non-zero output layer, std != 0.5
@@ -68,9 +69,13 @@ def test_gradients_equal_autograds(algo, opts):
     assert all(np.abs(g).max() > 0 for g in np_update.g_actor.views)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "ppo-lag", "ipo"])
-def test_a_whole_update_equals_the_torch_backends(algo):
-    cfg, agent, a, data = setup(algo, update_iters=3, max_grad_norm=0.5)  # clipping active
+@pytest.mark.parametrize("backend, algo, opts", [
+    ("numpy", "ppo", {}), ("numpy", "ppo-lag", {}), ("numpy", "ipo", {}),
+    ("numba", "ppo", {}), ("numba", "ppo-lag", {}), ("numba", "ipo", {}),
+    ("numba", "ppo", {"activation": "relu"}), ("numba", "ppo-lag", {"hidden_sizes": [16, 8, 5], "entropy_coef": 0.01}),
+    ("numba", "ppo-lag", {"adv_norm_scope": "epoch", "critic_norm_coef": 0.0})])
+def test_a_whole_update_equals_the_torch_backends(backend, algo, opts):
+    cfg, agent, a, data = setup(algo, update_iters=3, max_grad_norm=0.5, backend=backend, **opts)  # clipping active
     ref_cfg = make_config({**cfg.to_dict(), "update_backend": "torch"})
     ref_agent = copy.deepcopy(agent)
     ref = get_algo(algo)(ref_agent, ref_cfg)
@@ -82,12 +87,13 @@ def test_a_whole_update_equals_the_torch_backends(algo):
     for _ in range(2):  # two updates: the second starts from Adam moments the first left in torch's optimizer
         a.set_lr_fraction(0.5), ref.set_lr_fraction(0.5)
         got, want = a.update(data), ref.update(data)
+        assert type(a._numpy).__name__ == {"numpy": "NumpyPPOUpdate", "numba": "NumbaPPOUpdate"}[backend]
         for k in want:
             assert np.isclose(got[k], want[k], rtol=1e-3, atol=1e-5), k
         passes += want["Train/StopIter"]
     for p, q in zip(agent.parameters(), ref_agent.parameters()):
         assert torch.allclose(p, q, rtol=1e-4, atol=2e-6)
-    assert not torch.allclose(agent.actor[0].weight, setup(algo)[1].actor[0].weight)  # the update moved it
+    assert not torch.allclose(agent.actor[0].weight, setup(algo, **opts)[1].actor[0].weight)  # the update moved it
     for p, q in zip(a.actor_params + a.critic_params, ref.actor_params + ref.critic_params):
         s, r = a.opt.state[p], ref.opt.state[q]
         assert float(s["step"]) == float(r["step"]) == passes * 8
@@ -135,3 +141,17 @@ def test_numpy_backend_trains_to_the_torch_backends_quality(tmp_path):
 def test_cpo_refuses_the_numpy_backend():
     with pytest.raises(EvosafeError, match="cpo's trust-region step runs in torch"):
         make_config({"algo": "cpo", "update_backend": "numpy"})
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_a_nan_loss_stops_the_update_before_its_step(backend):
+    """A NaN target makes its minibatch's loss NaN: the update stops there with NonFinite (as the
+    torch path does), and no NaN reaches the weights (the trainer then keeps its last good
+    checkpoint)."""
+    from evosafe.errors import NonFinite
+
+    cfg, agent, a, data = setup("ppo", backend=backend)
+    data["ret_r"][3] = float("nan")
+    with pytest.raises(NonFinite, match="NaN or infinite"):
+        a.update(data)
+    assert all(torch.isfinite(p).all() for p in agent.parameters())

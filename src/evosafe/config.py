@@ -150,7 +150,8 @@ class PPOOptions:
     update_backend: str = option("torch", "PPO family: the minibatch steps with torch autograd (torch), or with the "
                                  "forward and backward passes written out in NumPy (numpy: the same update, several "
                                  "times faster at small minibatches, equal up to float32 rounding; see "
-                                 "algos/ppo_numpy.py)", choices=("torch", "numpy"))
+                                 "algos/ppo_numpy.py), or compiled with numba (numba: each pass over the epoch in "
+                                 "one call; see algos/ppo_numba.py)", choices=("torch", "numpy", "numba"))
 
 
 @dataclass
@@ -278,7 +279,8 @@ class TrainConfig(*reversed(SECTIONS.values())):  # reversed: a dataclass lists 
                                         for h in self.hidden_sizes):
             raise EvosafeError(f"hidden_sizes must be a non-empty list of positive ints, got {self.hidden_sizes!r}")
         if self.algo == "cpo" and self.update_backend != "torch":
-            raise EvosafeError("update_backend numpy is the PPO family's update (ppo, sm-ppo, ppo-lag, ipo); cpo's "
+            raise EvosafeError(f"update_backend {self.update_backend} is the PPO family's update (ppo, sm-ppo, ppo-lag, "
+                               "ipo); cpo's "
                                "trust-region step runs in torch")
         if self.algo == "sm-ppo" and self.evolve != "safety":
             raise EvosafeError(f"sm-ppo is PPO with --evolve safety; for --evolve {self.evolve} use --algo ppo")

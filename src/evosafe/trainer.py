@@ -58,8 +58,8 @@ def check_constraints(cfg: TrainConfig, cost_names) -> None:
     for name in ("cost_limit", "lagrangian_init", "lambda_lr"):
         cfg.per_constraint(name, cost_names)
     if len(cost_names) > 1:
-        if cfg.update_backend == "numpy":
-            raise EvosafeError(f"update_backend numpy trains one cost critic, but {cfg.env} emits {len(cost_names)} "
+        if cfg.update_backend != "torch":
+            raise EvosafeError(f"update_backend {cfg.update_backend} trains one cost critic, but {cfg.env} emits {len(cost_names)} "
                                f"costs ({', '.join(cost_names)}); use update_backend torch")
         if cfg.algo == "cpo" and cfg.cpo_solver == "omnisafe":
             raise EvosafeError("cpo_solver omnisafe is OmniSafe's one-constraint step; with several costs use "

@@ -116,7 +116,7 @@ class PPO:
             eps=1e-5, fused=True,
         )
         self.generator = torch.Generator().manual_seed(cfg.seed + 1)  # minibatch shuffling
-        self._numpy = None  # the NumPy update (update_backend: numpy), built at the first update
+        self._numpy = None  # the NumPy or compiled update (update_backend: numpy, numba), built at the first update
 
     # -- what subclasses change ---------------------------------------------------------------
     def begin_epoch(self, ep_cost, ep_len: float) -> dict:
@@ -221,11 +221,13 @@ class PPO:
         keys = self.BATCH_KEYS if self.uses_cost_advantage else tuple(k for k in self.BATCH_KEYS if k != "adv_c")
         adv_r, adv_c = normalise_advantages(cfg, "epoch", data["adv_r"], data["adv_c"])
         data = {**data, "adv_r": adv_r, "adv_c": adv_c}
-        if cfg.update_backend == "numpy":  # the same passes, forward and backward written out in NumPy
+        if cfg.update_backend != "torch":  # the same passes, written out in NumPy or compiled with numba
             if self._numpy is None:
-                from .ppo_numpy import NumpyPPOUpdate
-
-                self._numpy = NumpyPPOUpdate(self)
+                if cfg.update_backend == "numba":
+                    from .ppo_numba import NumbaPPOUpdate as Update
+                else:
+                    from .ppo_numpy import NumpyPPOUpdate as Update
+                self._numpy = Update(self)
             return self._numpy.update(data, keys)
         for it in range(cfg.update_iters):
             for mb in self.minibatches(data, keys):
