@@ -1,7 +1,7 @@
-algo: ipo
-seed: 9
+algo: sm-ppo
+seed: 3
 steps: 2000000
-run_dir: /work/ct-runs/ipo/TurtleBot3Nav-v0/seed-9
+run_dir: /work/ct-runs/sm-ppo/TurtleBot3Nav-v0/seed-3
 checkpoint_every: 10
 log_window: 100
 tensorboard: false
@@ -32,7 +32,7 @@ critic_lr_decay: true
 max_grad_norm: 40.0
 critic_norm_coef: 0.001
 adv_norm: true
-adv_norm_scope: epoch
+adv_norm_scope: minibatch
 update_backend: torch
 hidden_sizes:
 - 64
@@ -43,7 +43,7 @@ cost_limit:
 - 25.0
 - 160.0
 combine_costs: false
-constraint_estimate: window
+constraint_estimate: rollout
 lagrangian_init: 0.001
 lambda_lr: 0.035
 lagrangian_method: gradient
@@ -63,7 +63,7 @@ line_search_steps: 20
 line_search_decay: 0.8
 ipo_kappa: 0.01
 ipo_penalty_max: 1.0
-evolve: none
+evolve: safety
 population: 10
 mut_std: 0.0002
 lambda_max: 0.01
@@ -92,4 +92,4 @@ provenance:
   cpu_count: 2
   torch_threads: 1
   omp_num_threads: null
-  started: 2026-12-22T04:00:13+0000
+  started: 2026-12-24T01:18:19+0000

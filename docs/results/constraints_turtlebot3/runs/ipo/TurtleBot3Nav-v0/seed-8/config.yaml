@@ -93,3 +93,20 @@ provenance:
   torch_threads: 1
   omp_num_threads: null
   started: 2026-12-22T03:59:34+0000
+  resumed:
+  - evosafe: 0.1.0
+    git_revision: 6febb35ada311eb8ce5ef5ef3fee29f268e2f4ad
+    git_uncommitted_changes: false
+    training_code: fd49e93865c2c607
+    python: 3.11.7
+    torch: 2.13.0+cpu
+    numpy: 1.23.5
+    mujoco: 2.3.3
+    safety_gymnasium: 1.0.0
+    gymnasium: 0.28.1
+    numba: 0.68.1
+    cpu: AMD EPYC
+    cpu_count: 2
+    torch_threads: 1
+    omp_num_threads: null
+    started: 2026-12-24T01:08:58+0000
