@@ -79,7 +79,11 @@ nav:
           - Long check: results/doggo_goal1_long_check/results.md
           - Long check, evolution: results/doggo_goal1_long_check/evolution.md
       - Several constraints:
+          - Two constraints on TurtleBot3: results/constraints_turtlebot3/README.md
           - Two constraints on TurtleBot3, protocol: results/constraints_turtlebot3/protocol.md
+          - Two constraints on TurtleBot3, results: results/constraints_turtlebot3/results.md
+          - Two constraints on TurtleBot3, constraints: results/constraints_turtlebot3/constraints.md
+          - Two constraints on TurtleBot3, against the summed cost: results/constraints_turtlebot3/vs_sum/results.md
           - Three constraints on PointButton1, protocol: results/constraints_pointbutton1/protocol.md
           - Cost critic layout: results/cost_critic_layout/README.md
           - Cost critic layout, protocol: results/cost_critic_layout/protocol.md

@@ -120,3 +120,12 @@ studies:
              cost_critic_layout/constraints.csv]
     logs: cost_critic_layout/runs
     plot: {baseline: separate}
+  constraints_turtlebot3:
+    tables: [constraints_turtlebot3/results.md, constraints_turtlebot3/results.csv,
+             constraints_turtlebot3/constraints.md, constraints_turtlebot3/constraints.csv]
+    logs: constraints_turtlebot3/runs
+    plot: {baseline: ppo}
+  constraints_turtlebot3_vs_sum:
+    tables: [constraints_turtlebot3/vs_sum/results.md, constraints_turtlebot3/vs_sum/results.csv]
+    logs: constraints_turtlebot3/runs
+    plot: {baseline: ppo-lag-sum}
