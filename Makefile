@@ -40,6 +40,7 @@ docs: $(STAMP)
 # OMNISAFE_PY=path/to/omnisafe-venv/bin/python adds OmniSafe 0.5.0 beside us (benchmarks/peers/omnisafe/).
 bench: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py
+	$(BIN)/python benchmarks/update_speed.py
 	$(BIN)/python benchmarks/train_throughput.py
 	$(BIN)/python benchmarks/evolution_speed.py
 	$(if $(OMNISAFE_PY),$(BIN)/python benchmarks/omnisafe_side_by_side.py --omnisafe $(OMNISAFE_PY))

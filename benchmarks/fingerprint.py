@@ -32,9 +32,11 @@ import torch
 
 import evosafe
 from evosafe import checkpoint as ckpt
+from evosafe.config import make_config
 
 SHORT = {"env": "TurtleBot3Nav-v0", "steps": 4 * 8192, "seed": 3, "num_envs": 16, "steps_per_epoch": 8192,
-         "batch_size": 1024, "update_iters": 4, "tensorboard": False, "checkpoint_every": 100}
+         "batch_size": 1024, "update_iters": 4, "tensorboard": False, "checkpoint_every": 100,
+         "update_backend": "torch"}  # the path every published run took (the default was torch until 2026-12-24)
 EVO = {"evo_every": 2, "population": 4, "eval_episodes": 2, "sens_batch": 32}
 CASES = {
     "ppo": {"algo": "ppo"},
@@ -50,6 +52,9 @@ CASES = {
     "ppo-lag-safety": {"algo": "ppo-lag", "evolve": "safety", **EVO},
     "cpo-safety": {"algo": "cpo", "evolve": "safety", **EVO},
     "sm-ppo-resumed": {"algo": "sm-ppo", **EVO, "resume": True},
+    # the compiled update, today's default for the PPO family (a revision without it says so)
+    "ppo-lag-numba": {"algo": "ppo-lag", "update_backend": "numba"},
+    "sm-ppo-numba": {"algo": "sm-ppo", **EVO, "update_backend": "numba"},
 }
 TIMING = ("Time/", "wall_time", "Evo/Time")
 # diagnostics added after these fingerprints were first taken: they describe the update (how many
@@ -93,6 +98,10 @@ def digest_csv(path: str) -> str:
 def fingerprint(name: str, options: dict, root: str) -> str:
     run_dir = os.path.join(root, name)
     options = {**SHORT, **options}
+    try:
+        make_config({k: v for k, v in options.items() if k != "resume"})
+    except evosafe.EvosafeError as e:  # an option this revision does not have yet
+        return f"{name:15s} not in this revision ({e})"
     if options.pop("resume", False):  # half the run, then resumed from its checkpoint to the end
         evosafe.train(run_dir=run_dir, **{**options, "steps": options["steps"] // 2})
         evosafe.train(resume=run_dir, steps=options["steps"])

@@ -323,6 +323,7 @@ def test_the_windowed_cost_estimate_feeds_the_multiplier_the_logged_running_mean
 @pytest.mark.parametrize("scope", ["minibatch", "epoch"])
 def test_advantage_normalisation_scope(scope):
     cfg = make_config({"algo": "ppo-lag", "adv_norm_scope": scope, "batch_size": 50, "update_iters": 1,
+                       "update_backend": "torch",  # the torch path, whose policy_advantage is called per minibatch
                        "steps_per_epoch": 200, "num_envs": 1, "kl_early_stop": False})
     agent = Agent(3, 2, cfg)
     gen = torch.Generator().manual_seed(0)

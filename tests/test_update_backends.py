@@ -116,15 +116,15 @@ def test_a_run_sets_numpys_blas_threads_as_it_sets_torchs(tmp_path):
 
 
 @pytest.mark.slow
-def test_numpy_backend_trains_to_the_torch_backends_quality(tmp_path):
-    # Same task, same seeds, both backends: the runs are not bit-identical (float32 rounding),
+def test_numpy_and_numba_backends_train_to_the_torch_backends_quality(tmp_path):
+    # Same task, same seeds, every backend: the runs are not bit-identical (float32 rounding),
     # so the check is on what they learn: PPO on TurtleBot3Nav-v0, 12 epochs, two seeds.
     import csv
 
     import evosafe
 
     final, early = {}, {}
-    for backend in ("torch", "numpy"):
+    for backend in ("torch", "numpy", "numba"):
         for s in (0, 1):
             run = tmp_path / f"{backend}-{s}"
             final.setdefault(backend, []).append(evosafe.train(
@@ -132,15 +132,17 @@ def test_numpy_backend_trains_to_the_torch_backends_quality(tmp_path):
                 batch_size=256).ret)
             rets = [float(r["Metrics/EpRet"]) for r in csv.DictReader(open(run / "progress.csv"))]
             early.setdefault(backend, []).append(next(r for r in rets if np.isfinite(r)))  # the first epochs' policy
-    t, n = np.mean(final["torch"]), np.mean(final["numpy"])
-    for backend in final:  # both learnt: the return rose well above the first episodes'
+    t = np.mean(final["torch"])
+    for backend in final:  # every backend learnt: the return rose well above the first episodes'
         assert np.mean(final[backend]) > np.mean(early[backend]) + 0.5, (final, early)
-    assert abs(n - t) < 0.2 * abs(t) + 0.3, final
+    for backend in ("numpy", "numba"):
+        assert abs(np.mean(final[backend]) - t) < 0.2 * abs(t) + 0.3, final
 
-
-def test_cpo_refuses_the_numpy_backend():
-    with pytest.raises(EvosafeError, match="cpo's trust-region step runs in torch"):
-        make_config({"algo": "cpo", "update_backend": "numpy"})
+def test_cpo_refuses_the_numpy_and_numba_backends():
+    for backend in ("numpy", "numba"):
+        with pytest.raises(EvosafeError, match="cpo's trust-region step runs in torch"):
+            make_config({"algo": "cpo", "update_backend": backend})
+    assert make_config({"algo": "cpo"}).update_backend == "auto"  # auto is torch for CPO (a run records it)
 
 
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
@@ -155,3 +157,42 @@ def test_a_nan_loss_stops_the_update_before_its_step(backend):
     with pytest.raises(NonFinite, match="NaN or infinite"):
         a.update(data)
     assert all(torch.isfinite(p).all() for p in agent.parameters())
+
+
+def test_auto_takes_the_compiled_update_where_it_applies_and_the_run_records_it(tmp_path):
+    """update_backend auto (the default): numba for the PPO family with one cost, torch for CPO and
+    for several costs; config.yaml and the checkpoint hold the update that ran, so a resume replays
+    it; an explicit torch stays torch; a run saved before the option trained with torch."""
+    import yaml
+
+    import evosafe
+    from evosafe.config import saved_config
+
+    short = {"env": "TurtleBot3Nav-v0", "steps": 512, "num_envs": 4, "steps_per_epoch": 256, "batch_size": 64,
+             "update_iters": 1, "tensorboard": False}
+    cases = {"ppo": ({"algo": "ppo"}, "numba"), "sm-ppo": ({"algo": "sm-ppo", "evo_every": 1, "population": 2,
+                                                              "eval_episodes": 1, "sens_batch": 8}, "numba"),
+             "ppo-lag": ({"algo": "ppo-lag"}, "numba"), "ipo": ({"algo": "ipo"}, "numba"),
+             "cpo": ({"algo": "cpo"}, "torch"),
+             "two-costs": ({"algo": "ppo-lag", "env_options": {"costs": "collision,proximity"}}, "torch"),
+             "summed": ({"algo": "ppo-lag", "env_options": {"costs": "collision,proximity"}, "combine_costs": True},
+                        "numba"),
+             "pinned": ({"algo": "ppo", "update_backend": "torch"}, "torch")}
+    for name, (opts, want) in cases.items():
+        run = tmp_path / name
+        evosafe.train(run_dir=str(run), **short, **opts)
+        assert yaml.safe_load(open(run / "config.yaml"))["update_backend"] == want, name
+        state = ckpt_load(run)
+        assert state["config"]["update_backend"] == want, name
+    evosafe.train(resume=str(tmp_path / "ppo"), steps=1024)  # the recorded update again, no refusal
+    assert yaml.safe_load(open(tmp_path / "ppo" / "config.yaml"))["update_backend"] == "numba"
+    old = yaml.safe_load(open(tmp_path / "pinned" / "config.yaml"))
+    old.pop("update_backend"), old.pop("provenance", None)
+    assert saved_config(old).update_backend == "torch"  # before the option: torch
+    assert make_config({}).update_backend == "auto"
+
+
+def ckpt_load(run):
+    from evosafe import checkpoint as ckpt
+
+    return ckpt.load(ckpt.checkpoint_path(str(run)))

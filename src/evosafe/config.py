@@ -103,8 +103,8 @@ class RunOptions:
     checkpoint_every: int = option(10, "epochs between checkpoints (one is always written at the end)", above=0)
     log_window: int = option(100, "Metrics/* are means over the last log_window finished episodes", above=0)
     tensorboard: bool = option(True, "write TensorBoard events")
-    torch_threads: int = option(1, "CPU threads of torch and of NumPy's BLAS (small networks run fastest on one)",
-                               above=0)
+    torch_threads: int = option(1, "CPU threads of torch and of the BLAS that NumPy and numba call (small networks "
+                                   "run fastest on one)", above=0)
 
 
 @dataclass
@@ -147,11 +147,12 @@ class PPOOptions:
     adv_norm_scope: str = option("minibatch", "PPO family: standardise A_R and A_C in each minibatch (minibatch), or "
                                  "standardise A_R and only centre A_C over the whole epoch (epoch: OmniSafe 0.5.0's "
                                  "buffer); CPO always does the latter", choices=("minibatch", "epoch"))
-    update_backend: str = option("torch", "PPO family: the minibatch steps with torch autograd (torch), or with the "
-                                 "forward and backward passes written out in NumPy (numpy: the same update, several "
-                                 "times faster at small minibatches, equal up to float32 rounding; see "
-                                 "algos/ppo_numpy.py), or compiled with numba (numba: each pass over the epoch in "
-                                 "one call; see algos/ppo_numba.py)", choices=("torch", "numpy", "numba"))
+    update_backend: str = option("auto", "PPO family: the minibatch steps compiled with numba (numba: each pass over "
+                                 "the epoch in one call; algos/ppo_numba.py), with torch autograd (torch), or written "
+                                 "out in NumPy (numpy: algos/ppo_numpy.py); the three compute the same update, equal "
+                                 "up to float32 rounding. auto: numba where it applies (ppo, sm-ppo, ppo-lag, ipo "
+                                 "with one cost), torch elsewhere; a run's config.yaml records the one that ran",
+                                 choices=("auto", "numba", "torch", "numpy"))
 
 
 @dataclass
@@ -278,7 +279,7 @@ class TrainConfig(*reversed(SECTIONS.values())):  # reversed: a dataclass lists 
         if not self.hidden_sizes or any(not isinstance(h, int) or isinstance(h, bool) or h < 1
                                         for h in self.hidden_sizes):
             raise EvosafeError(f"hidden_sizes must be a non-empty list of positive ints, got {self.hidden_sizes!r}")
-        if self.algo == "cpo" and self.update_backend != "torch":
+        if self.algo == "cpo" and self.update_backend not in ("torch", "auto"):
             raise EvosafeError(f"update_backend {self.update_backend} is the PPO family's update (ppo, sm-ppo, ppo-lag, "
                                "ipo); cpo's "
                                "trust-region step runs in torch")

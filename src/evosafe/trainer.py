@@ -24,9 +24,10 @@ from . import checkpoint as ckpt
 from . import run_state
 from .agent import Agent
 from .algos import get_algo
+from .algos.ppo import chosen_update_backend
 from .callbacks import step_hooks
 from .checkpoint import checkpoint_path
-from .config import EvolutionOptions, TrainConfig
+from .config import EvolutionOptions, TrainConfig, make_config
 from .envs import make_env
 from .errors import EvosafeError, NonFinite, TrainingStopped
 from .logging import CSVLog, EpochLogs
@@ -37,12 +38,16 @@ from .rundir import CSV_LOGS, owned_run
 
 
 def use_threads(n: int) -> None:
-    """Run the process's numerics on n CPU threads: torch's, and the BLAS that NumPy calls (the
-    NumPy update backend's matrix products). Left alone, OpenBLAS starts one thread per core; beside
-    other busy processes (a sweep's other runs, a test suite's workers) its threads wait on one
-    another, and the NumPy update at minibatches of 256 ran 6 times slower (measured on 2 cores)."""
+    """Run the process's numerics on n CPU threads: torch's, and the BLAS libraries that NumPy and
+    numba call (the NumPy and compiled updates' matrix products). Left alone, OpenBLAS starts one
+    thread per core; beside other busy processes (a sweep's other runs, a test suite's workers)
+    its threads wait on one another, and the NumPy update at minibatches of 256 ran 6 times slower
+    (measured on 2 cores)."""
     n = max(1, min(n, os.cpu_count() or 1))  # a run resumed on a smaller machine: its cores, not more
     torch.set_num_threads(n)
+    import scipy.linalg.cython_blas  # noqa: F401 - SciPy's BLAS, which the compiled update's products call:
+    # loaded now, so that the limit covers it too (left at one thread per core beside another busy
+    # process, it made the compiled update 80 times slower at minibatches of 1024)
     threadpool_limits(n, user_api="blas")
 
 
@@ -90,6 +95,9 @@ class Trainer:
         obs_dim = self.env.single_observation_space.shape[0]
         act_dim = self.env.single_action_space.shape[0]
         try:
+            backend = chosen_update_backend(cfg, get_algo(cfg.algo), len(self.cost_names))
+            if backend != cfg.update_backend:  # auto: the run's files record the update that runs
+                cfg = self.cfg = make_config({**cfg.to_dict(), "update_backend": backend})
             check_constraints(cfg, self.cost_names)
             # before the buffer, the networks, the population and its evaluation's environments
             check_fits(cfg, obs_dim, act_dim, env_bytes=self.env.bytes_per_env() if cfg.evolve != "none" else 0,

@@ -22,5 +22,5 @@ pip=("$venv/bin/python" -m pip install -q)
     "imageio>=2.27.0" "moviepy>=1.0.0" "typer>=0.7.0" "typing-extensions>=4.0.0" wandb
 "${pip[@]}" --no-deps safety-gymnasium==1.0.0 omnisafe==0.5.0
 "${pip[@]}" --no-deps -e "$checkout"                       # evosafe's tasks, for OmniSafe to train on
-"${pip[@]}" -c "$checkout/constraints.txt" numba threadpoolctl
+"${pip[@]}" -c "$checkout/constraints.txt" numba scipy threadpoolctl
 "$venv/bin/python" "$checkout/benchmarks/peers/omnisafe/run_omnisafe.py" --check

@@ -245,6 +245,8 @@ class CPO(PPO):
     the latest episodes (one per constraint with several, for :func:`cpo_dual`).
     """
 
+    minibatch_update = False  # its policy step is the trust region's, in torch (update_backend auto: torch)
+
     def __init__(self, agent, cfg):
         super().__init__(agent, cfg)
         self.limits = cfg.per_constraint("cost_limit", agent.cost_names)

@@ -75,6 +75,16 @@ def normalise_advantages(cfg, stage: str, adv_r, adv_c, scale=standardize, shift
     return scale(adv_r), (scale(adv_c) if adv_c is not None else None)
 
 
+def chosen_update_backend(cfg, algo_class, num_costs: int) -> str:
+    """The update that runs: ``update_backend`` as given, or for ``auto`` the compiled one
+    (``numba``, :mod:`evosafe.algos.ppo_numba`) where it applies, the PPO family's minibatch steps
+    (``algo_class.minibatch_update``) with one cost, and ``torch`` elsewhere (CPO's trust-region
+    step, several costs)."""
+    if cfg.update_backend != "auto":
+        return cfg.update_backend
+    return "numba" if algo_class.minibatch_update and num_costs == 1 else "torch"
+
+
 def update_columns(cost_names, loss_pi: float, loss_r: float, loss_c, entropy: float, kl: float, stop_iter: int,
                    **extra) -> dict:
     """The update's columns of progress.csv, one layout for every algorithm and backend:
@@ -104,6 +114,7 @@ class PPO:
     """
 
     uses_cost_advantage = False  # the penalised variants set this: PPO skips standardising A_C
+    minibatch_update = True  # PPO's passes of minibatch steps, which update_backend numba/numpy run too
 
     def __init__(self, agent, cfg):
         self.agent, self.cfg = agent, cfg
@@ -221,9 +232,10 @@ class PPO:
         keys = self.BATCH_KEYS if self.uses_cost_advantage else tuple(k for k in self.BATCH_KEYS if k != "adv_c")
         adv_r, adv_c = normalise_advantages(cfg, "epoch", data["adv_r"], data["adv_c"])
         data = {**data, "adv_r": adv_r, "adv_c": adv_c}
-        if cfg.update_backend != "torch":  # the same passes, written out in NumPy or compiled with numba
+        backend = chosen_update_backend(cfg, type(self), k)
+        if backend != "torch":  # the same passes, compiled with numba or written out in NumPy
             if self._numpy is None:
-                if cfg.update_backend == "numba":
+                if backend == "numba":
                     from .ppo_numba import NumbaPPOUpdate as Update
                 else:
                     from .ppo_numpy import NumpyPPOUpdate as Update

@@ -13,7 +13,7 @@ called one element at a time and was six times slower).
 
 Between passes the update stays in Python, as in the torch and NumPy paths: the shuffle draws
 from the algorithm's torch generator (so the minibatches are the torch path's), and the KL early
-stop reads the whole epoch after each pass. The torch modules stay the source of truth: the
+stop reads the whole epoch after each pass (its forward compiled too, :func:`_mean_kl`). The torch modules stay the source of truth: the
 parameters and Adam's moments are gathered into flat buffers when an update starts and written
 back when it ends (the NumPy update's buffers, :class:`~evosafe.algos.ppo_numpy.NumpyPPOUpdate`).
 
@@ -250,6 +250,33 @@ def _pass(obs, actions, logp_old, adv_r, adv_c, ret_r, ret_c, perm, bs, w_r, w_c
     return count
 
 
+@njit(cache=True)
+def _mean_kl(obs, actions, logp_old, pa, la, log_std_at, tanh):
+    """Mean KL(pi_old || pi) over the epoch's data from the stored log-probs (Schulman's k3
+    estimator, :meth:`~evosafe.algos.ppo.PPO.kl_to_rollout_policy`), the policy's forward
+    compiled; summed in float64."""
+    n_layers, d_act = la.shape[0], actions.shape[1]
+    h = obs
+    for i in range(n_layers):
+        W = pa[la[i, 0] : la[i, 0] + la[i, 2] * la[i, 3]].reshape(la[i, 3], la[i, 2])
+        z = np.dot(h, W.T) + pa[la[i, 1] : la[i, 1] + la[i, 3]]
+        if i < n_layers - 1:
+            _activate(z, tanh)
+        h = z
+    log_std = pa[log_std_at : log_std_at + d_act]
+    inv_std = np.exp(-log_std)
+    const = np.float32(0.5 * math.log(2 * math.pi) * d_act)
+    total = 0.0
+    for b in range(obs.shape[0]):
+        s = np.float32(0.0)
+        for j in range(d_act):
+            zj = (actions[b, j] - h[b, j]) * inv_std[j]
+            s += np.float32(-0.5) * zj * zj - log_std[j]
+        log_ratio = float(s - const - logp_old[b])
+        total += math.exp(log_ratio) - 1.0 - log_ratio
+    return total / obs.shape[0]
+
+
 def advantage_weights(algo) -> tuple[float, float]:
     """``(w_r, w_c)`` with ``policy_advantage(A_R, A_C) = w_r A_R + w_c A_C``, read from the
     algorithm's own method on unit vectors (so the one definition of each algorithm's advantage
@@ -329,7 +356,8 @@ class NumbaPPOUpdate(NumpyPPOUpdate):
 
                     raise NonFinite("a loss became NaN or infinite")
                 count += done
-                kl = self.kl(full)
+                kl = _mean_kl(full["obs"], full["actions"], full["logp"], self.p_actor.vec, self.la, self.log_std_at,
+                              self.tanh)
                 if cfg.kl_early_stop and kl > cfg.target_kl:
                     stop_iter = it + 1
                     break

@@ -59,7 +59,8 @@ def _tanh(x):
     """``tanh(x) = 1 - 2 / (exp(2x) + 1)``: NumPy's float32 ``exp`` is vectorised, its ``tanh`` is not
     (about twice as fast on a 2 x 64 x 64 block); within 2e-7 of ``np.tanh``, and exact at the
     saturated ends."""
-    e = np.exp(x + x)
+    with np.errstate(over="ignore"):  # exp overflows to inf for x > 44: tanh is then exactly 1
+        e = np.exp(x + x)
     e += 1.0
     np.divide(2.0, e, out=e)
     return np.subtract(1.0, e, out=e)
