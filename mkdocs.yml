@@ -89,6 +89,8 @@ nav:
           - Cost critic layout, protocol: results/cost_critic_layout/protocol.md
           - Cost critic layout, results: results/cost_critic_layout/results.md
           - Cost critic layout, constraints: results/cost_critic_layout/constraints.md
+      - Speed:
+          - The compiled update's training, protocol: results/update_backend_quality/protocol.md
   - Reliability: reliability.md
   - Benchmarks: benchmarks.md
   - Design: design.md

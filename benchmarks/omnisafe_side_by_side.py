@@ -1,7 +1,8 @@
 """Training speed beside OmniSafe 0.5.0: Lagrangian PPO on SafetyPointGoal1-v0 at OmniSafe's settings.
 
 Both libraries train the same short runs, seeds interleaved (OmniSafe seed 0, evosafe seed 0
-with the torch update, then with the NumPy one, OmniSafe seed 1, ...), so that a busy moment of this shared machine hits both: 1 env, 2000 steps
+with its default update, the compiled one, then with the torch update, then the NumPy one,
+OmniSafe seed 1, ...), so that a busy moment of this shared machine hits all: 1 env, 2000 steps
 per epoch, 40 update passes, minibatches of 64, one torch thread, cost limit 25. env-steps/s is
 the run's steps over its training time (OmniSafe: ``agent.learn()``; evosafe: ``Time/Total`` of
 progress.csv; interpreter start-up and environment construction excluded from both).
@@ -69,26 +70,29 @@ def main():
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=10_000)
     args = ap.parse_args()
-    omni, ours, ours_np = [], [], []
+    omni, ours, ours_torch, ours_np = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(args.seeds):
             omni.append(omnisafe_rate(args.omnisafe, seed, args.steps, tmp))
-            ours.append(evosafe_rate(seed, args.steps, tmp, "torch"))
+            ours.append(evosafe_rate(seed, args.steps, tmp, "auto"))
+            ours_torch.append(evosafe_rate(seed, args.steps, tmp, "torch"))
             ours_np.append(evosafe_rate(seed, args.steps, tmp, "numpy"))
     print(f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}; {args.steps} steps per run, seeds "
           f"0-{args.seeds - 1} interleaved")
     print()
     print("| library | env-steps/s per seed | median |")
     print("|---|---|---:|")
-    rows = (("OmniSafe 0.5.0 PPOLag", omni), ("evosafe ppo-lag (torch update, the default)", ours),
-            ("evosafe ppo-lag, --update-backend numpy", ours_np))
+    rows = (("OmniSafe 0.5.0 PPOLag", omni), ("evosafe ppo-lag (the default: the compiled update)", ours),
+            ("evosafe ppo-lag, --update-backend torch", ours_torch), ("evosafe ppo-lag, --update-backend numpy", ours_np))
     for name, rates in rows:
         print(f"| {name} | {', '.join(f'{r:,.0f}' for r in rates)} | {statistics.median(rates):,.0f} |")
     print()
     print("| target | measured | met |\n|---|---:|:-:|")
     for name, rates in rows[1:]:
         ratio = statistics.median(rates) / statistics.median(omni)
-        print(f"| {name} >= 15 x OmniSafe | {ratio:.1f} x | {'yes' if ratio >= 15 else 'NO'} |")
+        print(f"| {name} >= 17 x OmniSafe | {ratio:.1f} x | {'yes' if ratio >= 17 else 'NO'} |")
+    default = statistics.median(ours)
+    print(f"| the default >= 2,000 env-steps/s | {default:,.0f} | {'yes' if default >= 2000 else 'NO'} |")
 
 
 if __name__ == "__main__":

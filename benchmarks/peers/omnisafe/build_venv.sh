@@ -19,7 +19,7 @@ pip=("$venv/bin/python" -m pip install -q)
 "${pip[@]}" torch==2.13.0                                  # the CPU build on this machine's disk
 "${pip[@]}" "numpy<1.24" gymnasium==0.28.1 gymnasium-robotics==1.2.2 mujoco==2.3.3 pandas==2.0.3 \
     "matplotlib>=3.7.1" "seaborn>=0.12.2" "tensorboard>=2.8.0" "pyyaml>=6.0" "xmltodict>=0.13.0" \
-    "imageio>=2.27.0" "moviepy>=1.0.0" "typer>=0.7.0" "typing-extensions>=4.0.0" wandb
+    "imageio>=2.27.0" "moviepy>=1.0.0" "typer>=0.7.0" "typing-extensions>=4.0.0" wandb gdown
 "${pip[@]}" --no-deps safety-gymnasium==1.0.0 omnisafe==0.5.0
 "${pip[@]}" --no-deps -e "$checkout"                       # evosafe's tasks, for OmniSafe to train on
 "${pip[@]}" -c "$checkout/constraints.txt" numba scipy threadpoolctl
