@@ -42,6 +42,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py
 	$(BIN)/python benchmarks/update_speed.py
 	$(BIN)/python benchmarks/train_throughput.py
+	$(BIN)/python benchmarks/step_breakdown.py
 	$(BIN)/python benchmarks/evolution_speed.py
 	$(if $(OMNISAFE_PY),$(BIN)/python benchmarks/omnisafe_side_by_side.py --omnisafe $(OMNISAFE_PY))
 
