@@ -1,6 +1,6 @@
 # The paper's experiment in small (`make demo`): PPO, SM-PPO and Lagrangian PPO on
-# TurtleBot3Nav-v0, 3 seeds, 1M steps each, the default (compiled) update; minutes on a 2-core
-# machine (docs/studies.md says what it took and what it gave).
+# TurtleBot3Nav-v0, 3 seeds, 1M steps each; 7 minutes on the project's first 2-core machine (Intel
+# Xeon), install included; on another CPU it may take longer (docs/studies.md).
 name: demo_turtlebot3
 env: TurtleBot3Nav-v0
 seeds: 3

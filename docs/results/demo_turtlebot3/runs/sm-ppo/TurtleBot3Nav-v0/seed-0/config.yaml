@@ -32,15 +32,13 @@ max_grad_norm: 40.0
 critic_norm_coef: 0.001
 adv_norm: true
 adv_norm_scope: minibatch
-update_backend: numba
+update_backend: torch
 hidden_sizes:
 - 64
 - 64
 activation: tanh
 init_std: 0.5
-cost_critic: shared
 cost_limit: 25.0
-combine_costs: false
 constraint_estimate: rollout
 lagrangian_init: 0.001
 lambda_lr: 0.035
@@ -73,13 +71,11 @@ transfer_tau: 1.0
 eval_stochastic: false
 eval_to_cost_buffer: false
 count_eval_steps: false
-eval_max_steps: 100000
-selection: dominance
 provenance:
   evosafe: 0.1.0
-  git_revision: 8525aaf5539fb910aacde660a87937652e1fc554
+  git_revision: 4f31d2169f68083c3c8be829897b6dbd28abfc32
   git_uncommitted_changes: false
-  training_code: 04572ca68e6853ea
+  training_code: 297132b86c65413b
   python: 3.11.7
   torch: 2.13.0+cpu
   numpy: 1.23.5
@@ -91,4 +87,4 @@ provenance:
   cpu_count: 2
   torch_threads: 1
   omp_num_threads: null
-  started: 2026-12-24T02:15:49+0000
+  started: 2026-12-18T06:56:20+0000
