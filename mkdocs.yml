@@ -90,7 +90,10 @@ nav:
           - Cost critic layout, results: results/cost_critic_layout/results.md
           - Cost critic layout, constraints: results/cost_critic_layout/constraints.md
       - Speed:
+          - The compiled update's training: results/update_backend_quality/README.md
           - The compiled update's training, protocol: results/update_backend_quality/protocol.md
+          - The compiled update's training, last epochs: results/update_backend_quality/results.md
+          - The compiled update's training, first epochs: results/update_backend_quality/first_epochs/results.md
   - Reliability: reliability.md
   - Benchmarks: benchmarks.md
   - Design: design.md

@@ -32,7 +32,8 @@ import sys
 import tempfile
 
 CASES = {
-    "k=1 (collision)": [],
+    "k=1 (collision)": [],  # the default update: compiled for the PPO family with one cost
+    "k=1, update_backend torch": ["--update-backend", "torch"],  # the path several constraints take
     "k=2 (collision, proximity)": ["--env-options", "costs=collision,proximity", "--cost-limit", "5", "20"],
     "k=3 (collision, proximity, speed)": ["--env-options", "costs=collision,proximity,speed",
                                           "--cost-limit", "5", "20", "200"],

@@ -36,7 +36,7 @@ from evosafe.config import make_config
 
 SHORT = {"env": "TurtleBot3Nav-v0", "steps": 4 * 8192, "seed": 3, "num_envs": 16, "steps_per_epoch": 8192,
          "batch_size": 1024, "update_iters": 4, "tensorboard": False, "checkpoint_every": 100,
-         "update_backend": "torch"}  # the path every published run took (the default was torch until 2026-12-24)
+         "update_backend": "torch"}  # the path every published run took
 EVO = {"evo_every": 2, "population": 4, "eval_episodes": 2, "sens_batch": 32}
 CASES = {
     "ppo": {"algo": "ppo"},
@@ -52,7 +52,7 @@ CASES = {
     "ppo-lag-safety": {"algo": "ppo-lag", "evolve": "safety", **EVO},
     "cpo-safety": {"algo": "cpo", "evolve": "safety", **EVO},
     "sm-ppo-resumed": {"algo": "sm-ppo", **EVO, "resume": True},
-    # the compiled update, today's default for the PPO family (a revision without it says so)
+    # the compiled update (update_backend numba; a revision without it says so)
     "ppo-lag-numba": {"algo": "ppo-lag", "update_backend": "numba"},
     "sm-ppo-numba": {"algo": "sm-ppo", **EVO, "update_backend": "numba"},
 }

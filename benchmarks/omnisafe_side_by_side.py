@@ -1,7 +1,8 @@
 """Training speed beside OmniSafe 0.5.0: Lagrangian PPO on SafetyPointGoal1-v0 at OmniSafe's settings.
 
 Both libraries train the same short runs, seeds interleaved (OmniSafe seed 0, evosafe seed 0
-with its default update, the compiled one, then with the torch update, then the NumPy one,
+with the compiled update (``--update-backend auto``), then the torch update (the default), then
+the NumPy one,
 OmniSafe seed 1, ...), so that a busy moment of this shared machine hits all: 1 env, 2000 steps
 per epoch, 40 update passes, minibatches of 64, one torch thread, cost limit 25. env-steps/s is
 the run's steps over its training time (OmniSafe: ``agent.learn()``; evosafe: ``Time/Total`` of
@@ -82,8 +83,8 @@ def main():
     print()
     print("| library | env-steps/s per seed | median |")
     print("|---|---|---:|")
-    rows = (("OmniSafe 0.5.0 PPOLag", omni), ("evosafe ppo-lag (the default: the compiled update)", ours),
-            ("evosafe ppo-lag, --update-backend torch", ours_torch), ("evosafe ppo-lag, --update-backend numpy", ours_np))
+    rows = (("OmniSafe 0.5.0 PPOLag", omni), ("evosafe ppo-lag, --update-backend auto (compiled)", ours),
+            ("evosafe ppo-lag, torch update (the default)", ours_torch), ("evosafe ppo-lag, --update-backend numpy", ours_np))
     for name, rates in rows:
         print(f"| {name} | {', '.join(f'{r:,.0f}' for r in rates)} | {statistics.median(rates):,.0f} |")
     print()
@@ -91,8 +92,8 @@ def main():
     for name, rates in rows[1:]:
         ratio = statistics.median(rates) / statistics.median(omni)
         print(f"| {name} >= 17 x OmniSafe | {ratio:.1f} x | {'yes' if ratio >= 17 else 'NO'} |")
-    default = statistics.median(ours)
-    print(f"| the default >= 2,000 env-steps/s | {default:,.0f} | {'yes' if default >= 2000 else 'NO'} |")
+    fast = statistics.median(ours)
+    print(f"| the compiled update >= 2,000 env-steps/s | {fast:,.0f} | {'yes' if fast >= 2000 else 'NO'} |")
 
 
 if __name__ == "__main__":

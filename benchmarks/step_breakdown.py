@@ -9,8 +9,8 @@ on its own, in this one run:
   what is not physics is the library's task in Python (robot, sensors, goal, reward, cost,
   observation: three ``mj_forward`` calls among them) and the adapter's tallies;
 * **rollout** and **update**, per env step: ``Time/Rollout`` and ``Time/Update`` of a short
-  ``evosafe train`` (the mean of its epochs after the first, which compiles), with the default
-  update and with ``--update-backend torch``; the rollout's share beyond the environment's step
+  ``evosafe train`` (the mean of its epochs after the first, which compiles), with the compiled
+  update (``--update-backend auto``) and with the torch update; the rollout's share beyond the environment's step
   is the policy (one observation: normalised, forward, action and log-probability, both values)
   and the buffer.
 
@@ -84,7 +84,7 @@ def main() -> int:
         rollout_t, update_t = train_us("torch", args.epochs, tmp)
     print(f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}; {ENV}, OmniSafe's settings")
     print()
-    print("| part of a training step | default update, us | torch update, us |")
+    print("| part of a training step | compiled update (auto), us | torch update (the default), us |")
     print("|---|---:|---:|")
     rows = [(f"physics ({n} mj_step calls)", physics, physics),
             ("the task in Python and the adapter", step - physics, step - physics),

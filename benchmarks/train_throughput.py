@@ -10,9 +10,9 @@ i.e. the evolution's evaluation steps are counted for SM-PPO. Settings:
 * SafetyPointGoal1-v0 with OmniSafe's reference settings: 1 env, 2000 steps per epoch,
   40 update passes, minibatch 64 (``benchmarks/omnisafe_side_by_side.py`` measures OmniSafe 0.5.0
   beside it in one run);
-* each with the default update (``update_backend: auto``, the compiled one for the PPO family) and
-  with the torch update (``--update-backend torch``, the default until 2026-12-24), and for PPO
-  the NumPy one (``--update-backend numpy``), in one run so that their ratios compare.
+* each with the torch update (the default), with the compiled one (``--update-backend auto``:
+  numba for the PPO family with one cost) and for PPO the NumPy one (``--update-backend numpy``),
+  in one run so that their ratios compare.
 
     python benchmarks/train_throughput.py [--quick]
 """
@@ -29,18 +29,19 @@ import tempfile
 PG1 = ["--env", "SafetyPointGoal1-v0", "--num-envs", "1", "--steps-per-epoch", "2000", "--update-iters", "40",
        "--batch-size", "64"]
 ROWS = [
-    ("TurtleBot3Nav-v0, preset (32 envs, 8192/epoch, mb 1024, 10 passes), default update",
+    ("TurtleBot3Nav-v0, preset (32 envs, 8192/epoch, mb 1024, 10 passes), update_backend auto (compiled)",
+     ["--env", "TurtleBot3Nav-v0", "--update-backend", "auto"], 8192 * 12, 10_000),
+    ("TurtleBot3Nav-v0, preset, update_backend torch (the default)",
      ["--env", "TurtleBot3Nav-v0"], 8192 * 12, 10_000),
-    ("TurtleBot3Nav-v0, preset, update_backend torch",
-     ["--env", "TurtleBot3Nav-v0", "--update-backend", "torch"], 8192 * 12, 10_000),
     ("TurtleBot3Nav-v0, preset, update_backend numpy",
      ["--env", "TurtleBot3Nav-v0", "--update-backend", "numpy"], 8192 * 12, 10_000),
-    ("SM-PPO, TurtleBot3Nav-v0, preset, defaults, evaluation steps included",
+    ("SM-PPO, TurtleBot3Nav-v0, preset, defaults, evaluation steps included, update_backend auto",
+     ["--algo", "sm-ppo", "--env", "TurtleBot3Nav-v0", "--update-backend", "auto"], 8192 * 40, 20_000),
+    ("SM-PPO, the same, update_backend torch (the default)",
      ["--algo", "sm-ppo", "--env", "TurtleBot3Nav-v0"], 8192 * 40, 20_000),
-    ("SM-PPO, the same, update_backend torch",
-     ["--algo", "sm-ppo", "--env", "TurtleBot3Nav-v0", "--update-backend", "torch"], 8192 * 40, 20_000),
-    ("SafetyPointGoal1-v0, 1 env, 2000/epoch, 40 passes, mb 64, default update", PG1, 2000 * 5, 2_000),
-    ("SafetyPointGoal1-v0, same, update_backend torch", [*PG1, "--update-backend", "torch"], 2000 * 5, 500),
+    ("SafetyPointGoal1-v0, 1 env, 2000/epoch, 40 passes, mb 64, update_backend auto",
+     [*PG1, "--update-backend", "auto"], 2000 * 5, 2_000),
+    ("SafetyPointGoal1-v0, same, update_backend torch (the default)", PG1, 2000 * 5, 500),
     ("SafetyPointGoal1-v0, same, update_backend numpy", [*PG1, "--update-backend", "numpy"], 2000 * 5, 500),
 ]
 

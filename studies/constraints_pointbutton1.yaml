@@ -6,7 +6,7 @@ env: SafetyPointButton1-v0
 seeds: [0, 5, 10]
 steps: 2000000
 common:
-  update_backend: torch   # the update its published runs took (the default was torch until 2026-12-24)
+  update_backend: torch   # the update its published runs took
   env_options: {costs: "hazards,gremlins,buttons"}
   cost_limit: [8.333333333333334, 8.333333333333334, 8.333333333333334]   # 25 / 3 each
   num_envs: 1

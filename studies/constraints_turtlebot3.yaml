@@ -6,7 +6,7 @@ env: TurtleBot3Nav-v0
 seeds: 10
 steps: 2000000
 common:
-  update_backend: torch   # the update its published runs took (the default was torch until 2026-12-24)
+  update_backend: torch   # the update its published runs took
   env_options: {costs: "collision,proximity"}   # safety_distance 0.15 m (the default)
   cost_limit: [25.0, 160.0]                      # collision, proximity
   tensorboard: false

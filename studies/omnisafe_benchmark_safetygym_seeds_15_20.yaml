@@ -9,7 +9,7 @@ envs: [SafetyHalfCheetahVelocity-v1]
 seeds: [15, 20]
 steps: 10000000
 common:
-  update_backend: torch   # the update its published runs took (the default was torch until 2026-12-24)
+  update_backend: torch   # the update its published runs took
   cost_limit: 25.0
   num_envs: 1
   steps_per_epoch: 20000

@@ -142,7 +142,7 @@ def test_cpo_refuses_the_numpy_and_numba_backends():
     for backend in ("numpy", "numba"):
         with pytest.raises(EvosafeError, match="cpo's trust-region step runs in torch"):
             make_config({"algo": "cpo", "update_backend": backend})
-    assert make_config({"algo": "cpo"}).update_backend == "auto"  # auto is torch for CPO (a run records it)
+    assert make_config({"algo": "cpo", "update_backend": "auto"}).update_backend == "auto"  # torch for CPO, when it runs
 
 
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
@@ -160,16 +160,16 @@ def test_a_nan_loss_stops_the_update_before_its_step(backend):
 
 
 def test_auto_takes_the_compiled_update_where_it_applies_and_the_run_records_it(tmp_path):
-    """update_backend auto (the default): numba for the PPO family with one cost, torch for CPO and
-    for several costs; config.yaml and the checkpoint hold the update that ran, so a resume replays
-    it; an explicit torch stays torch; a run saved before the option trained with torch."""
+    """update_backend auto: numba for the PPO family with one cost, torch for CPO and for several
+    costs; config.yaml and the checkpoint hold the update that ran, so a resume replays it; the
+    default and an explicit torch stay torch; a run saved before the option trained with torch."""
     import yaml
 
     import evosafe
     from evosafe.config import saved_config
 
     short = {"env": "TurtleBot3Nav-v0", "steps": 512, "num_envs": 4, "steps_per_epoch": 256, "batch_size": 64,
-             "update_iters": 1, "tensorboard": False}
+             "update_iters": 1, "tensorboard": False, "update_backend": "auto"}
     cases = {"ppo": ({"algo": "ppo"}, "numba"), "sm-ppo": ({"algo": "sm-ppo", "evo_every": 1, "population": 2,
                                                               "eval_episodes": 1, "sens_batch": 8}, "numba"),
              "ppo-lag": ({"algo": "ppo-lag"}, "numba"), "ipo": ({"algo": "ipo"}, "numba"),
@@ -177,10 +177,12 @@ def test_auto_takes_the_compiled_update_where_it_applies_and_the_run_records_it(
              "two-costs": ({"algo": "ppo-lag", "env_options": {"costs": "collision,proximity"}}, "torch"),
              "summed": ({"algo": "ppo-lag", "env_options": {"costs": "collision,proximity"}, "combine_costs": True},
                         "numba"),
-             "pinned": ({"algo": "ppo", "update_backend": "torch"}, "torch")}
+             "pinned": ({"algo": "ppo", "update_backend": "torch"}, "torch"),
+             "default": ({"algo": "ppo", "update_backend": None}, "torch")}
     for name, (opts, want) in cases.items():
         run = tmp_path / name
-        evosafe.train(run_dir=str(run), **short, **opts)
+        options = {k: v for k, v in {**short, **opts}.items() if v is not None}  # None: the option left out
+        evosafe.train(run_dir=str(run), **options)
         assert yaml.safe_load(open(run / "config.yaml"))["update_backend"] == want, name
         state = ckpt_load(run)
         assert state["config"]["update_backend"] == want, name
@@ -189,7 +191,7 @@ def test_auto_takes_the_compiled_update_where_it_applies_and_the_run_records_it(
     old = yaml.safe_load(open(tmp_path / "pinned" / "config.yaml"))
     old.pop("update_backend"), old.pop("provenance", None)
     assert saved_config(old).update_backend == "torch"  # before the option: torch
-    assert make_config({}).update_backend == "auto"
+    assert make_config({}).update_backend == "torch"  # the default (docs/results/update_backend_quality)
 
 
 def ckpt_load(run):

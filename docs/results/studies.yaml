@@ -129,3 +129,11 @@ studies:
     tables: [constraints_turtlebot3/vs_sum/results.md, constraints_turtlebot3/vs_sum/results.csv]
     logs: constraints_turtlebot3/runs
     plot: {baseline: ppo-lag-sum}
+  update_backend_quality:
+    tables: [update_backend_quality/results.md, update_backend_quality/results.csv]
+    logs: update_backend_quality/runs
+    plot: {baseline: ppo-lag-torch}
+  update_backend_quality_first_epochs:
+    tables: [update_backend_quality/first_epochs/results.md, update_backend_quality/first_epochs/results.csv]
+    logs: update_backend_quality/runs
+    plot: {baseline: ppo-lag-torch, at_steps: 20000}

@@ -147,12 +147,12 @@ class PPOOptions:
     adv_norm_scope: str = option("minibatch", "PPO family: standardise A_R and A_C in each minibatch (minibatch), or "
                                  "standardise A_R and only centre A_C over the whole epoch (epoch: OmniSafe 0.5.0's "
                                  "buffer); CPO always does the latter", choices=("minibatch", "epoch"))
-    update_backend: str = option("auto", "PPO family: the minibatch steps compiled with numba (numba: each pass over "
-                                 "the epoch in one call; algos/ppo_numba.py), with torch autograd (torch), or written "
+    update_backend: str = option("torch", "PPO family: the minibatch steps with torch autograd (torch), compiled with "
+                                 "numba (numba: each pass over the epoch in one call; algos/ppo_numba.py), or written "
                                  "out in NumPy (numpy: algos/ppo_numpy.py); the three compute the same update, equal "
                                  "up to float32 rounding. auto: numba where it applies (ppo, sm-ppo, ppo-lag, ipo "
                                  "with one cost), torch elsewhere; a run's config.yaml records the one that ran",
-                                 choices=("auto", "numba", "torch", "numpy"))
+                                 choices=("torch", "numba", "numpy", "auto"))
 
 
 @dataclass

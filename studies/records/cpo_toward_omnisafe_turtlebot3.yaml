@@ -17,7 +17,7 @@ env: TurtleBot3Nav-v0
 seeds: 2
 steps: 2000000
 common:
-  update_backend: torch   # the update its published runs took (the default was torch until 2026-12-24)
+  update_backend: torch   # the update its published runs took
   cost_limit: 25.0
   tensorboard: false
   # CPO's defaults when these runs were made (95f496a), spelled out since the defaults change of 2026-12-14 changed them

@@ -10,7 +10,7 @@ env: TurtleBot3Nav-v0
 seeds: 10
 steps: 2000000
 common:
-  update_backend: torch   # the update its published runs took (the default was torch until 2026-12-24)
+  update_backend: torch   # the update its published runs took
   cost_limit: 25.0
   tensorboard: false
 algorithms:
