@@ -32,8 +32,9 @@ import sys
 import tempfile
 
 CASES = {
-    "k=1 (collision)": [],  # the default update: compiled for the PPO family with one cost
-    "k=1, update_backend torch": ["--update-backend", "torch"],  # the path several constraints take
+    "k=1 (collision)": [],
+    # the compiled update, which one cost can take and several cannot (they train with torch)
+    "k=1, update_backend auto": ["--update-backend", "auto"],
     "k=2 (collision, proximity)": ["--env-options", "costs=collision,proximity", "--cost-limit", "5", "20"],
     "k=3 (collision, proximity, speed)": ["--env-options", "costs=collision,proximity,speed",
                                           "--cost-limit", "5", "20", "200"],
