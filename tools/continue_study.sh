@@ -32,7 +32,7 @@ case "$1" in
     sha=$(git -C "$ROOT" rev-parse --verify --quiet "$commit^{commit}") || { echo "$0: $commit is not a commit" >&2; exit 2; }
     git -C "$ROOT" worktree prune
     # a worktree already at the commit (detached, with its files), else a new one beside this checkout
-    wt=$(git -C "$ROOT" worktree list --porcelain | awk -v s="$sha" '/^worktree /{w=substr($0,10)} $0=="HEAD "s{print w; exit}')
+    wt=$(git -C "$ROOT" worktree list --porcelain | awk -v s="$sha" '/^worktree /{w=substr($0,10)} !found && $0=="HEAD "s{print w; found = 1}')
     if [ -z "$wt" ] || [ ! -d "$wt/src/evosafe" ] || [ "$wt" = "$ROOT" ]; then
       wt=$(realpath -m "${WORKTREES:-$ROOT/..}/wt-${sha:0:7}")
       git -C "$ROOT" worktree add --detach "$wt" "$sha" >/dev/null
@@ -42,7 +42,7 @@ case "$1" in
     case "$exp" in
       /*) ;;
       *) if [ ! -f "$wt/$exp" ]; then
-           old=$(git -C "$ROOT" diff --find-renames --name-status "$sha" -- "*.yaml" | awk -v n="$exp" '$1 ~ /^R/ && $3 == n {print $2; exit}')
+           old=$(git -C "$ROOT" diff --find-renames --name-status "$sha" -- "*.yaml" | awk -v n="$exp" '!found && $1 ~ /^R/ && $3 == n {print $2; found = 1}')  # reads it all: no SIGPIPE
            [ -n "$old" ] && exp=$old
          fi
          exp="$wt/$exp" ;;
