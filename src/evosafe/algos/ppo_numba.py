@@ -310,19 +310,10 @@ class NumbaPPOUpdate(NumpyPPOUpdate):
     def __init__(self, algo):
         super().__init__(algo)
         n = len(self.W)
-
-        def offsets(flat):
-            out, at = [], 0
-            for t in flat.tensors:
-                out.append(at)
-                at += t.numel()
-            return out, [tuple(t.shape) for t in flat.tensors]
-
-        oa, sa = offsets(self.p_actor)
-        oc, sc = offsets(self.p_critic)
-        self.la = layer_table(oa, sa, range(0, 2 * n, 2), range(1, 2 * n, 2))
-        self.lc = layer_table(oc, sc, range(n), range(n, 2 * n))
-        self.log_std_at = oa[2 * n]
+        pa, pc = self.p_actor, self.p_critic
+        self.la = layer_table(pa.offsets, [v.shape for v in pa.views], range(0, 2 * n, 2), range(1, 2 * n, 2))
+        self.lc = layer_table(pc.offsets, [v.shape for v in pc.views], range(n), range(n, 2 * n))
+        self.log_std_at = pa.offsets[2 * n]
         self.tanh = algo.cfg.activation == "tanh"
 
     def update(self, data: dict, keys) -> dict:

@@ -40,9 +40,10 @@ class _Flat:
         self.tensors = list(tensors)
         sizes = [t.numel() for t in self.tensors]
         self.vec = np.empty(sum(sizes), np.float32)
-        self.views, at = [], 0
+        self.views, self.offsets, at = [], [], 0
         for t, n in zip(self.tensors, sizes):
             self.views.append(self.vec[at : at + n].reshape(t.shape))
+            self.offsets.append(at)
             at += n
 
     def gather(self, tensors=None):

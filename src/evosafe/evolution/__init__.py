@@ -10,7 +10,8 @@ Algorithm 1, lines 1-4 (1 sample unsafe states from B_C, 2 draw G, 3 Equation 4'
   operators (step 4);
 * ``population.py``: batched evaluation of the population (step 5), the selection rule (step 6)
   and the transfer (step 7);
-* ``step.py``: the generation that strings steps 1-6 together (the trainer applies step 7).
+* ``step.py``: the generation that strings steps 1-6 together;
+* ``callback.py``: the step in the trainer's loop, step 7 (the transfer) included.
 """
 
 from .cost_buffer import CostBuffer

@@ -15,8 +15,9 @@ line each:
    several constraints: among those that dominate it, ``selection``);
 
 and returns a :class:`Generation` record. Step 7, the transfer of the chosen individual into the
-agent, is the trainer's (it owns the optimiser whose moments it resets, and the logs). The step
-needs only the agent's action-mean network, its observation statistics, an environment and its
+agent, is :class:`~evosafe.evolution.callback.EvolutionCallback`'s (it resets the algorithm's
+optimiser moments and writes the logs). The step needs only the agent's action-mean network,
+its observation statistics, an environment and its
 own section of the configuration (:class:`~evosafe.config.EvolutionOptions`), so it wraps any
 algorithm (``--evolve safety|safe-abs|gaussian``).
 """
