@@ -198,3 +198,46 @@ def ckpt_load(run):
     from evosafe import checkpoint as ckpt
 
     return ckpt.load(ckpt.checkpoint_path(str(run)))
+
+
+def test_the_update_checks_shadow_leaves_the_run_as_evosafe_train_trains_it(tmp_path):
+    # studies/analysis/update_backend_check.py computes each shadowed epoch's update twice more on
+    # copies (compiled, float64); the run itself must be the one `evosafe train` gives, column for
+    # column (a copy sharing the run's Adam moments once moved them: the logs then differed).
+    import csv
+    import importlib.util
+    import os
+
+    import evosafe
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("ubc", os.path.join(root, "studies", "analysis", "update_backend_check.py"))
+    ubc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ubc)
+    opts = dict(algo="ppo-lag", env="TurtleBot3Nav-v0", steps=1024, num_envs=4, steps_per_epoch=256, batch_size=64,
+                update_iters=3, tensorboard=False, torch_threads=1, cost_limit=5.0)
+    out = tmp_path / "check" / "ppo-lag-torch" / "TurtleBot3Nav-v0"
+    for seed in (0, 1):
+        for path in ("torch", "numba"):
+            run = tmp_path / "check" / f"ppo-lag-{path}" / "TurtleBot3Nav-v0" / f"seed-{seed}"
+            assert "new, done" in ubc.train_one({**opts, "seed": seed, "update_backend": path, "run_dir": str(run)}, 1)
+    evosafe.train(**opts, seed=0, update_backend="torch", run_dir=str(tmp_path / "plain"))
+    read = lambda p: list(csv.DictReader(open(p)))  # noqa: E731
+    plain, shadowed = read(tmp_path / "plain" / "progress.csv"), read(out / "seed-0" / "progress.csv")
+    assert len(plain) == len(shadowed) == 4
+    for a, b in zip(plain, shadowed):
+        assert {k: v for k, v in a.items() if not k.startswith("Time/")} == {k: v for k, v in b.items() if not k.startswith("Time/")}
+    rows = read(out / "seed-0" / "shadow.csv")
+    assert [r["Train/Epoch"] for r in rows] == ["0", "1", "2", "3"]
+    for r in rows:  # both float32 updates near the float64 one, relative to the step's length
+        assert float(r["update_norm"]) > 0 and float(r["err_torch"]) < 1e-3 and float(r["err_numba"]) < 1e-3
+        assert r["stop_torch"] == r["stop_numba"] == r["stop_f64"]
+    # the report reads the folder: both tasks' tables and a decision line
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        ubc.report(str(tmp_path))
+    text = buf.getvalue()
+    assert "## check" in text and "8 shadowed epochs" in text and "A1 (median" in text and "**Decision:" in text

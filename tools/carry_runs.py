@@ -5,7 +5,7 @@
     python tools/carry_runs.py SWEEP_DIR DEST --restore   # at the start of the next one
 
 Saving: every finished run's logs go to ``DEST/runs/ALGO/ENV/seed-N/`` (``config.yaml``, and
-``progress.csv`` / ``evolution.csv`` gzip-compressed: `evosafe plot` and the study's report read
+``progress.csv`` / ``evolution.csv`` (and any other CSV log of ``LOGS``) gzip-compressed: `evosafe plot` and the study's report read
 them as they are) with its final policy, ``policy.pt`` (the actor, log-std and observation
 normaliser alone, a few kB; written from the checkpoint for a run whose code predates the file;
 `evosafe eval`, `render` and `export` read it in place); every unfinished run's resumable state goes to ``DEST/in_progress/...``
@@ -31,7 +31,9 @@ from evosafe import checkpoint as ckpt
 from evosafe.errors import EvosafeError
 from evosafe.experiments.sweep import CARRIED_FINISHED
 
-CARRY = ("config.yaml", "progress.csv", "evolution.csv")  # and the checkpoint, compressed
+# a run's CSV logs (shadow.csv: the update check's, studies/analysis/update_backend_check.py)
+LOGS = ("progress.csv", "evolution.csv", "shadow.csv")
+CARRY = ("config.yaml", *LOGS)  # and the checkpoint, compressed
 CKPT = os.path.join("checkpoints", "latest.pt")
 
 
@@ -108,7 +110,7 @@ def save(sweep: str, dest: str, algos: list[str] | None = None) -> list[str]:
             out = os.path.join(dest, "runs", rel)
             os.makedirs(out, exist_ok=True)
             shutil.copy2(os.path.join(src, "config.yaml"), os.path.join(out, "config.yaml"))
-            for name in ("progress.csv", "evolution.csv"):
+            for name in LOGS:
                 if os.path.exists(os.path.join(src, name)):
                     _gzip_file(os.path.join(src, name), os.path.join(out, name + ".gz"))
             if not os.path.exists(ckpt.policy_path(src)):  # trained by code from before the policy file
@@ -141,7 +143,7 @@ def restore(sweep: str, dest: str) -> list[str]:
             continue
         os.makedirs(out, exist_ok=True)
         shutil.copy2(os.path.join(src, "config.yaml"), os.path.join(out, "config.yaml"))
-        for name in ("progress.csv", "evolution.csv"):
+        for name in LOGS:
             if os.path.exists(os.path.join(src, name + ".gz")):
                 with gzip.open(os.path.join(src, name + ".gz"), "rb") as fh:
                     ckpt.atomic_write_text(os.path.join(out, name), fh.read().decode("utf-8"))
