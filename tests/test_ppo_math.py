@@ -35,6 +35,33 @@ def test_gae_lambda_one_is_discounted_return_minus_value():
     assert ret[0, 0].item() == pytest.approx(1 + 0.9 * 2 + 0.81 * 3)
 
 
+def torch_gae_loop(rewards, values, next_values, terminated, dones, gamma, lam):
+    """The torch loop GAE was before it was compiled, kept as the reference it must equal bit for bit."""
+    adv = torch.zeros_like(rewards)
+    nonterminal, carry = 1.0 - terminated.float(), 1.0 - dones.float()
+    last = torch.zeros_like(rewards[0])
+    for t in reversed(range(rewards.shape[0])):
+        delta = rewards[t] + gamma * nonterminal[t] * next_values[t] - values[t]
+        last = delta + gamma * lam * carry[t] * last
+        adv[t] = last
+    return adv, adv + values
+
+
+@pytest.mark.parametrize("k", [None, 1, 3])
+def test_compiled_gae_equals_the_torch_loop_bit_for_bit(k):
+    g = torch.Generator().manual_seed(k or 0)
+    for T, N, gamma, lam in [(2000, 1, 0.99, 0.95), (256, 32, 0.99, 0.97), (50, 3, 0.5, 1.0), (1, 2, 0.9, 0.9)]:
+        shape = (T, N) if k is None else (T, N, k)
+        r, v, nv = (torch.randn(shape, generator=g) * 3 for _ in range(3))
+        term = torch.rand(T, N, generator=g) < 0.05
+        dones = term | (torch.rand(T, N, generator=g) < 0.05)
+        tb, db = (term, dones) if k is None else (term[..., None], dones[..., None])
+        adv, ret = gae(r, v, nv, tb, db, gamma, lam)
+        want_adv, want_ret = torch_gae_loop(r, v, nv, tb, db, gamma, lam)
+        assert adv.dtype == ret.dtype == torch.float32 and adv.shape == shape
+        assert torch.equal(adv, want_adv) and torch.equal(ret, want_ret)
+
+
 def test_clipped_surrogate_hand_values():
     logp_old = torch.zeros(3)
     logp = torch.log(torch.tensor([1.5, 0.5, 1.1]))

@@ -9,6 +9,7 @@ stored as the critics learn them (scaled only where reward or cost normalisation
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import torch
 
@@ -16,7 +17,8 @@ from .errors import NonFinite
 
 
 def gae(rewards, values, next_values, terminated, dones, gamma: float, lam: float):
-    """Generalised advantage estimation over a ``(T, N)`` rollout.
+    """Generalised advantage estimation over a ``(T, N)`` rollout (``(T, N, k)`` with k costs:
+    ``terminated`` and ``dones`` then broadcast over the last axis).
 
     ``next_values[t]`` is the critic's value of the state reached by step ``t``: ``values[t+1]``
     inside an episode, the value of the final observation where the episode was *truncated*
@@ -27,17 +29,38 @@ def gae(rewards, values, next_values, terminated, dones, gamma: float, lam: floa
         A_t     = delta_t + gamma * lam * (1 - dones_t) * A_{t+1}
 
     Returns ``(advantages, returns)`` with ``returns = advantages + values`` (the critic targets).
+    The recursion runs compiled (:func:`_gae_backward`), in float32 with every operation in the
+    order and rounding of the torch loop it replaced (one torch call per step: 76 us an env step
+    of an epoch of 20,000, more than the compiled update's whole pass); a test checks it bit for
+    bit against that loop.
     """
-    T = rewards.shape[0]
-    adv = torch.zeros_like(rewards)
-    nonterminal = 1.0 - terminated.float()
-    carry = 1.0 - dones.float()
-    last = torch.zeros_like(rewards[0])
-    for t in reversed(range(T)):
-        delta = rewards[t] + gamma * nonterminal[t] * next_values[t] - values[t]
-        last = delta + gamma * lam * carry[t] * last
-        adv[t] = last
-    return adv, adv + values
+    r = rewards.numpy() if isinstance(rewards, torch.Tensor) else np.asarray(rewards)
+    shape = r.shape
+    flat = lambda x: np.ascontiguousarray(  # noqa: E731
+        np.broadcast_to(np.asarray(x.numpy() if isinstance(x, torch.Tensor) else x), shape), np.float32
+    ).reshape(shape[0], -1)
+    nonterminal = 1.0 - flat(terminated)
+    carry = 1.0 - flat(dones)
+    v = flat(values)
+    adv = np.empty_like(v)
+    # torch multiplied float32 tensors by Python floats in float32: the constants rounded once
+    _gae_backward(flat(rewards), v, flat(next_values), nonterminal, carry, np.float32(gamma), np.float32(gamma * lam), adv)
+    adv_t = torch.from_numpy(adv.reshape(shape))
+    return adv_t, adv_t + torch.as_tensor(values)
+
+
+@numba.njit(cache=True)
+def _gae_backward(rewards, values, next_values, nonterminal, carry, g, gl, adv):
+    """The GAE recursion over ``(T, M)`` float32 arrays, from the last step back; no fast-math:
+    ``(r + (g * nt) * nv) - v`` and ``delta + (gl * c) * A``, each product and sum rounded to
+    float32 as the torch loop rounded them."""
+    T, M = rewards.shape
+    last = np.zeros(M, np.float32)
+    for t in range(T - 1, -1, -1):
+        for j in range(M):
+            delta = rewards[t, j] + g * nonterminal[t, j] * next_values[t, j] - values[t, j]
+            last[j] = delta + gl * carry[t, j] * last[j]
+            adv[t, j] = last[j]
 
 
 class RolloutBuffer:
