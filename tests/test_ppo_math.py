@@ -194,3 +194,24 @@ def test_clip_fraction_is_the_share_of_ratios_outside_the_clip_range():
     mb = {"obs": obs, "actions": actions, "logp": logp - torch.log(ratios), "adv_r": torch.randn(6)}
     _, _, clip_fraction = algo.actor_loss(mb)
     assert clip_fraction.item() == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("enabled, clip", [(True, 10.0), (True, 0.3), (False, 10.0)])
+def test_update_normalize_equals_update_then_normalize_bit_for_bit(enabled, clip):
+    # the rollout's compiled per-step call against the NumPy methods it replaces, one env and several
+    rng = np.random.default_rng(3)
+    for n, dtype in [(1, np.float64), (1, np.float32), (4, np.float64)]:
+        a, b = ObsNormalizer(7, clip, enabled), ObsNormalizer(7, clip, enabled)
+        for t in range(300):
+            obs = (rng.normal(size=(n, 7)) * rng.uniform(0.01, 50, 7) + 3.0).astype(dtype)
+            obs[:, 6] = 1.5  # a constant input: var -> 0, the clip active
+            a.update(obs)
+            want = a.normalize_np(obs)
+            got = b.update_normalize(obs)
+            assert got.dtype == np.float32 and got.shape == (n, 7)
+            assert np.array_equal(got, want)
+            for name in ("mean", "var", "count"):  # every step: float32 outputs can hide a float64 bit
+                assert torch.equal(getattr(a, name), getattr(b, name)), (t, name)
+        assert float(b.count) == pytest.approx(1e-4 + 300 * n)
+        if enabled and clip < 1:
+            assert (np.abs(got) == np.float32(clip)).any()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import threading
 
+import numba
 import numpy as np
 import torch
 from torch import nn
@@ -116,6 +117,19 @@ class ObsNormalizer(RunningMeanStd):
             return obs
         return torch.clamp((obs - self.mean.float()) / self.std().float(), -self.clip, self.clip)
 
+    def update_normalize(self, obs: np.ndarray) -> np.ndarray:
+        """:meth:`update` with ``obs``, then :meth:`normalize_np` of it: the rollout's per-step
+        call. With one environment both run in one compiled call (:func:`_update_normalize_one`),
+        bit for bit the NumPy operations (a test checks it), about 5 us instead of 80."""
+        x = np.asarray(obs)
+        if x.ndim != 2 or x.shape[0] != 1 or x.shape[1:] != self.mean.shape:
+            self.update(x)
+            return self.normalize_np(x)
+        out = np.empty(x.shape, np.float32)
+        _update_normalize_one(np.asarray(x[0], np.float64), self.mean.numpy(), self.var.numpy(),
+                              self.count.numpy().reshape(1), self.enabled, float(self.clip), out[0])
+        return out
+
     def normalize_np(self, obs: np.ndarray) -> np.ndarray:
         """The same map in NumPy, float32 (the rollout's fast path)."""
         if not self.enabled:
@@ -125,6 +139,32 @@ class ObsNormalizer(RunningMeanStd):
         std = np.sqrt(self.var.numpy() + 1e-8).astype(np.float32)
         z = (np.asarray(obs, dtype=np.float32) - mean) / std
         return np.minimum(np.maximum(z, -self.clip, out=z), self.clip, out=z)  # np.clip is slow on small arrays
+
+
+@numba.njit(cache=True)
+def _update_normalize_one(x, mean, var, count, enabled, clip, out):
+    """One observation ``x`` (float64): :meth:`RunningMeanStd.update`'s one-env branch on the
+    float64 statistics in place, then :meth:`ObsNormalizer.normalize_np` into ``out`` (float32).
+    No fast-math: each product, sum and quotient rounds as the NumPy expression's does
+    (``delta ** 2`` is NumPy's square, ``delta * delta``)."""
+    c = count[0]
+    tot = c + 1.0
+    w = c * 1.0 / tot
+    inv = 1.0 / tot
+    for j in range(x.shape[0]):
+        delta = x[j] - mean[j]
+        m2 = var[j] * c + delta * delta * w
+        mean[j] += delta * inv
+        var[j] = m2 / tot
+    count[0] = tot
+    lo, hi = np.float32(-clip), np.float32(clip)
+    for j in range(x.shape[0]):
+        if not enabled:
+            out[j] = np.float32(x[j])
+            continue
+        z = (np.float32(x[j]) - np.float32(mean[j])) / np.float32(np.sqrt(var[j] + 1e-8))
+        z = lo if z < lo else z  # np.maximum, then np.minimum: NaN stays NaN
+        out[j] = hi if z > hi else z
 
 
 class ReturnScaler(nn.Module):

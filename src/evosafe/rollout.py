@@ -208,8 +208,7 @@ def collect(env, agent, buf: RolloutBuffer, obs: np.ndarray, episodes: EpisodeLo
     buf.truncations = []
     episodes.new_rollout()
     for t in range(buf.T):
-        norm.update(obs)
-        x = norm.normalize_np(obs)
+        x = norm.update_normalize(obs)
         action = (f(x) + std * rng.standard_normal((buf.N, std.shape[0]))).astype(np.float32)
         next_obs, reward, cost, terminated, truncated, info = env.step(action)
         if not (np.isfinite(next_obs).all() and np.isfinite(reward).all() and np.isfinite(cost).all()):
