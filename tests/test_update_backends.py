@@ -138,11 +138,35 @@ def test_numpy_and_numba_backends_train_to_the_torch_backends_quality(tmp_path):
     for backend in ("numpy", "numba"):
         assert abs(np.mean(final[backend]) - t) < 0.2 * abs(t) + 0.3, final
 
-def test_cpo_refuses_the_numpy_and_numba_backends():
-    for backend in ("numpy", "numba"):
-        with pytest.raises(EvosafeError, match="cpo's trust-region step runs in torch"):
-            make_config({"algo": "cpo", "update_backend": backend})
-    assert make_config({"algo": "cpo", "update_backend": "auto"}).update_backend == "auto"  # torch for CPO, when it runs
+def test_cpo_refuses_the_numpy_backend():
+    with pytest.raises(EvosafeError, match="cpo's trust-region step runs in torch"):
+        make_config({"algo": "cpo", "update_backend": "numpy"})
+    assert make_config({"algo": "cpo", "update_backend": "numba"}).update_backend == "numba"
+
+
+@pytest.mark.parametrize("opts", [{}, {"cpo_solver": "closed-form", "activation": "relu"}])
+def test_cpos_compiled_critic_passes_equal_the_torch_ones(opts):
+    # update_backend numba on CPO: the critics' regression passes compiled, the trust-region step
+    # torch's. Two whole updates against the torch path: losses, every weight, Adam's critic moments.
+    cfg, agent, a, data = setup("cpo", update_iters=3, max_grad_norm=0.5, backend="numba", **opts)
+    ref_agent = copy.deepcopy(agent)
+    ref = get_algo("cpo")(ref_agent, make_config({**cfg.to_dict(), "update_backend": "torch"}))
+    for _ in range(2):
+        for algo in (a, ref):
+            algo.begin_epoch(30.0, 1000.0)  # over the limit: the step must lower the cost
+        got, want = a.update(data), ref.update(data)
+        assert type(a._numpy).__name__ == "NumbaPPOUpdate" and ref._numpy is None
+        for k in want:
+            assert np.isclose(got[k], want[k], rtol=1e-3, atol=1e-5), (k, got[k], want[k])
+    for p, q in zip(agent.parameters(), ref_agent.parameters()):
+        assert torch.allclose(p, q, rtol=1e-4, atol=2e-6)
+    assert not torch.allclose(agent.critics.weights[0], setup("cpo", backend="numba", **opts)[1].critics.weights[0])  # trained
+    for p, q in zip(a.critic_params, ref.critic_params):
+        s, r = a.opt.state[p], ref.opt.state[q]
+        assert float(s["step"]) == float(r["step"]) == 2 * 3 * (256 // 32)
+        for key in ("exp_avg", "exp_avg_sq"):  # float32 rounding over 48 steps, relative to the array's scale
+            assert (s[key] - r[key]).abs().max() <= 1e-4 * r[key].abs().max(), key
+    assert all(p not in a.opt.state for p in a.actor_params)  # the policy's step is not Adam's
 
 
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
@@ -160,8 +184,8 @@ def test_a_nan_loss_stops_the_update_before_its_step(backend):
 
 
 def test_auto_takes_the_compiled_update_where_it_applies_and_the_run_records_it(tmp_path):
-    """update_backend auto: numba for the PPO family with one cost, torch for CPO and for several
-    costs; config.yaml and the checkpoint hold the update that ran, so a resume replays it; the
+    """update_backend auto: numba with one cost (the PPO family's update, CPO's critics' passes),
+    torch for several costs; config.yaml and the checkpoint hold the update that ran, so a resume replays it; the
     default and an explicit torch stay torch; a run saved before the option trained with torch."""
     import yaml
 
@@ -173,7 +197,7 @@ def test_auto_takes_the_compiled_update_where_it_applies_and_the_run_records_it(
     cases = {"ppo": ({"algo": "ppo"}, "numba"), "sm-ppo": ({"algo": "sm-ppo", "evo_every": 1, "population": 2,
                                                               "eval_episodes": 1, "sens_batch": 8}, "numba"),
              "ppo-lag": ({"algo": "ppo-lag"}, "numba"), "ipo": ({"algo": "ipo"}, "numba"),
-             "cpo": ({"algo": "cpo"}, "torch"),
+             "cpo": ({"algo": "cpo"}, "numba"),
              "two-costs": ({"algo": "ppo-lag", "env_options": {"costs": "collision,proximity"}}, "torch"),
              "summed": ({"algo": "ppo-lag", "env_options": {"costs": "collision,proximity"}, "combine_costs": True},
                         "numba"),

@@ -147,11 +147,12 @@ class PPOOptions:
     adv_norm_scope: str = option("minibatch", "PPO family: standardise A_R and A_C in each minibatch (minibatch), or "
                                  "standardise A_R and only centre A_C over the whole epoch (epoch: OmniSafe 0.5.0's "
                                  "buffer); CPO always does the latter", choices=("minibatch", "epoch"))
-    update_backend: str = option("torch", "PPO family: the minibatch steps with torch autograd (torch), compiled with "
-                                 "numba (numba: each pass over the epoch in one call; algos/ppo_numba.py), or written "
-                                 "out in NumPy (numpy: algos/ppo_numpy.py); the three compute the same update, equal "
-                                 "up to float32 rounding. auto: numba where it applies (ppo, sm-ppo, ppo-lag, ipo "
-                                 "with one cost), torch elsewhere; a run's config.yaml records the one that ran",
+    update_backend: str = option("torch", "the minibatch steps with torch autograd (torch), compiled with numba (numba: "
+                                 "each pass over the epoch in one call; algos/ppo_numba.py; for cpo its critics' "
+                                 "passes, its trust-region step stays torch's), or written out in NumPy (numpy: "
+                                 "algos/ppo_numpy.py; not cpo); the three compute the same update, equal up to "
+                                 "float32 rounding. auto: numba where it applies (one cost), torch elsewhere; a run's "
+                                 "config.yaml records the one that ran",
                                  choices=("torch", "numba", "numpy", "auto"))
 
 
@@ -279,10 +280,9 @@ class TrainConfig(*reversed(SECTIONS.values())):  # reversed: a dataclass lists 
         if not self.hidden_sizes or any(not isinstance(h, int) or isinstance(h, bool) or h < 1
                                         for h in self.hidden_sizes):
             raise EvosafeError(f"hidden_sizes must be a non-empty list of positive ints, got {self.hidden_sizes!r}")
-        if self.algo == "cpo" and self.update_backend not in ("torch", "auto"):
-            raise EvosafeError(f"update_backend {self.update_backend} is the PPO family's update (ppo, sm-ppo, ppo-lag, "
-                               "ipo); cpo's "
-                               "trust-region step runs in torch")
+        if self.algo == "cpo" and self.update_backend == "numpy":
+            raise EvosafeError("update_backend numpy is the PPO family's update (ppo, sm-ppo, ppo-lag, ipo); cpo's "
+                               "trust-region step runs in torch (update_backend numba compiles its critics' passes)")
         if self.algo == "sm-ppo" and self.evolve != "safety":
             raise EvosafeError(f"sm-ppo is PPO with --evolve safety; for --evolve {self.evolve} use --algo ppo")
         if self.cost_buffer_size < self.sens_batch:

@@ -95,7 +95,7 @@ class Trainer:
         obs_dim = self.env.single_observation_space.shape[0]
         act_dim = self.env.single_action_space.shape[0]
         try:
-            backend = chosen_update_backend(cfg, get_algo(cfg.algo), len(self.cost_names))
+            backend = chosen_update_backend(cfg, len(self.cost_names))
             if backend != cfg.update_backend:  # auto: the run's files record the update that runs
                 cfg = self.cfg = make_config({**cfg.to_dict(), "update_backend": backend})
             check_constraints(cfg, self.cost_names)

@@ -245,7 +245,6 @@ class CPO(PPO):
     the latest episodes (one per constraint with several, for :func:`cpo_dual`).
     """
 
-    minibatch_update = False  # its policy step is the trust region's, in torch (update_backend auto: torch)
 
     def __init__(self, agent, cfg):
         super().__init__(agent, cfg)
@@ -372,14 +371,18 @@ class CPO(PPO):
 
     def update(self, data: dict) -> dict:
         cfg, a = self.cfg, self.agent
-        sums, count = torch.zeros(1 + a.num_costs), 0
-        for _ in range(cfg.update_iters):  # critics: regression as in PPO
-            for mb in self.minibatches(data, self.CRITIC_KEYS):
-                lr, lc = self.critic_step(mb)
-                sums += torch.cat([torch.tensor([lr]), lc.reshape(-1)])
-                count += 1
+        fast = self.fast_update()
+        if fast is not None:  # the critics' passes compiled (update_backend numba), the same steps
+            means = list(fast.critic_passes(data))
+        else:
+            sums, count = torch.zeros(1 + a.num_costs), 0
+            for _ in range(cfg.update_iters):  # critics: regression as in PPO
+                for mb in self.minibatches(data, self.CRITIC_KEYS):
+                    lr, lc = self.critic_step(mb)
+                    sums += torch.cat([torch.tensor([lr]), lc.reshape(-1)])
+                    count += 1
+            means = (sums / max(count, 1)).tolist()
         lin = self.linearise(data)
-        means = (sums / max(count, 1)).tolist()
         if lin.b.ndim == 2:  # several constraints: the dual in k + 1 variables
             case, step, lam, nu = self.multi_constraint_step(lin)
             extra = {"Misc/Nu": float(nu.sum()), "Misc/ConstraintC": float(max(self.c)),

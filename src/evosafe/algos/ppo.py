@@ -75,14 +75,14 @@ def normalise_advantages(cfg, stage: str, adv_r, adv_c, scale=standardize, shift
     return scale(adv_r), (scale(adv_c) if adv_c is not None else None)
 
 
-def chosen_update_backend(cfg, algo_class, num_costs: int) -> str:
+def chosen_update_backend(cfg, num_costs: int) -> str:
     """The update that runs: ``update_backend`` as given, or for ``auto`` the compiled one
-    (``numba``, :mod:`evosafe.algos.ppo_numba`) where it applies, the PPO family's minibatch steps
-    (``algo_class.minibatch_update``) with one cost, and ``torch`` elsewhere (CPO's trust-region
-    step, several costs)."""
+    (``numba``, :mod:`evosafe.algos.ppo_numba`) where it applies, with one cost: the PPO family's
+    minibatch steps, CPO's critics' passes (its trust-region step is torch's on every path);
+    ``torch`` with several costs."""
     if cfg.update_backend != "auto":
         return cfg.update_backend
-    return "numba" if algo_class.minibatch_update and num_costs == 1 else "torch"
+    return "numba" if num_costs == 1 else "torch"
 
 
 def update_columns(cost_names, loss_pi: float, loss_r: float, loss_c, entropy: float, kl: float, stop_iter: int,
@@ -114,7 +114,6 @@ class PPO:
     """
 
     uses_cost_advantage = False  # the penalised variants set this: PPO skips standardising A_C
-    minibatch_update = True  # PPO's passes of minibatch steps, which update_backend numba/numpy run too
 
     def __init__(self, agent, cfg):
         self.agent, self.cfg = agent, cfg
@@ -198,6 +197,20 @@ class PPO:
                     nn.utils.clip_grad_norm_(params, cfg.max_grad_norm, foreach=True)
         self.opt.step()
 
+    def fast_update(self):
+        """The update's NumPy or compiled form (update_backend numpy, numba; built at the first
+        call), or None where the update runs in torch."""
+        backend = chosen_update_backend(self.cfg, self.agent.num_costs)
+        if backend == "torch":
+            return None
+        if self._numpy is None:
+            if backend == "numba":
+                from .ppo_numba import NumbaPPOUpdate as Update
+            else:
+                from .ppo_numpy import NumpyPPOUpdate as Update
+            self._numpy = Update(self)
+        return self._numpy
+
     def reset_actor_optimizer(self) -> None:
         """Forget Adam's moments of the policy: after a transfer they describe other weights."""
         for p in self.actor_params:
@@ -232,15 +245,9 @@ class PPO:
         keys = self.BATCH_KEYS if self.uses_cost_advantage else tuple(k for k in self.BATCH_KEYS if k != "adv_c")
         adv_r, adv_c = normalise_advantages(cfg, "epoch", data["adv_r"], data["adv_c"])
         data = {**data, "adv_r": adv_r, "adv_c": adv_c}
-        backend = chosen_update_backend(cfg, type(self), k)
-        if backend != "torch":  # the same passes, compiled with numba or written out in NumPy
-            if self._numpy is None:
-                if backend == "numba":
-                    from .ppo_numba import NumbaPPOUpdate as Update
-                else:
-                    from .ppo_numpy import NumpyPPOUpdate as Update
-                self._numpy = Update(self)
-            return self._numpy.update(data, keys)
+        fast = self.fast_update()
+        if fast is not None:  # the same passes, compiled with numba or written out in NumPy
+            return fast.update(data, keys)
         for it in range(cfg.update_iters):
             for mb in self.minibatches(data, keys):
                 closs, lr, lc = self.critic_loss(mb)

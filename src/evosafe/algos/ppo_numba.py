@@ -21,6 +21,9 @@ The algorithm's advantage (:meth:`PPO.policy_advantage`: PPO's ``A_R``, Lagrangi
 IPO's ``(A_R - k A_C) / (1 + k)``) enters as its two coefficients, read by calling it on unit
 vectors; an algorithm whose advantage is not linear in ``(A_R, A_C)`` cannot take this path
 (:func:`advantage_weights` refuses it). One cost, as the NumPy update.
+
+CPO takes the critics' half (:meth:`NumbaPPOUpdate.critic_passes`: the same passes with the
+policy's part skipped) for its regression passes; its trust-region step stays torch's.
 """
 
 from __future__ import annotations
@@ -116,9 +119,83 @@ def _adam(p, g, m, v, step, lr, beta1, beta2, eps, max_norm):
 
 
 @njit(cache=True)
+def _policy_grads(x, idx, actions, logp_old, adv_r, adv_c, bs, w_r, w_c, norm_minibatch, pa, ga, la, log_std_at,
+                  tanh, clip, ent_coef):
+    """The policy's part of one minibatch step of :func:`_pass`: its forward on ``x`` (the
+    minibatch ``idx``'s observations), the clipped surrogate on the algorithm's advantage minus
+    the entropy bonus, and its gradient into ``ga``. Returns ``(loss_pi, entropy, clipped)``
+    (clipped: how many ratios left [1 - clip, 1 + clip])."""
+    n_layers, d_act = la.shape[0], actions.shape[1]
+    log_std = pa[log_std_at : log_std_at + d_act]
+    half_log_2pi = 0.5 * math.log(2 * math.pi)
+    hs = [x]
+    for i in range(n_layers):
+        W = pa[la[i, 0] : la[i, 0] + la[i, 2] * la[i, 3]].reshape(la[i, 3], la[i, 2])
+        z = np.dot(hs[-1], W.T) + pa[la[i, 1] : la[i, 1] + la[i, 3]]
+        if i < n_layers - 1:
+            _activate(z, tanh)
+        hs.append(z)
+    mu = hs[-1]
+    # -- the policy: clipped surrogate on the algorithm's advantage, minus the entropy bonus
+    ar, ac = adv_r[idx], adv_c[idx]
+    if norm_minibatch:
+        ar, ac = _standardize(ar), _standardize(ac)
+    adv = np.float32(w_r) * ar + np.float32(w_c) * ac
+    inv_std = np.exp(-log_std)
+    zs = (actions[idx] - mu) * inv_std
+    logp = np.empty(bs, np.float32)
+    for b in range(bs):
+        s = np.float32(0.0)
+        for j in range(d_act):
+            s += np.float32(-0.5) * zs[b, j] * zs[b, j] - log_std[j]
+        logp[b] = s - np.float32(half_log_2pi * d_act)
+    ratio = np.exp(logp - logp_old[idx])
+    lo, hi = np.float32(1.0 - clip), np.float32(1.0 + clip)
+    entropy = 0.0
+    for j in range(d_act):
+        entropy += 0.5 + half_log_2pi + float(log_std[j])
+    surrogate, clipped = 0.0, 0
+    g_logp = np.empty(bs, np.float32)
+    for b in range(bs):
+        r = ratio[b]
+        s1 = r * adv[b]
+        s2 = min(max(r, lo), hi) * adv[b]
+        surrogate += min(s1, s2)
+        # torch.minimum splits a tie's gradient in halves; torch.clamp passes it on [lo, hi]
+        w1 = np.float32(1.0) if s1 < s2 else (np.float32(0.5) if s1 == s2 else np.float32(0.0))
+        inside = np.float32(1.0) if lo <= r <= hi else np.float32(0.0)
+        g_logp[b] = np.float32(-1.0 / bs) * adv[b] * (w1 + (np.float32(1.0) - w1) * inside) * r
+        if abs(r - np.float32(1.0)) > clip:
+            clipped += 1
+    loss_pi = -surrogate / bs - ent_coef * entropy
+    # -- backward through the policy
+    g_ls = ga[log_std_at : log_std_at + d_act]
+    g_mu = np.empty((bs, d_act), np.float32)
+    for j in range(d_act):
+        acc = np.float32(0.0)
+        for b in range(bs):
+            acc += g_logp[b] * (zs[b, j] * zs[b, j] - np.float32(1.0))
+            g_mu[b, j] = g_logp[b] * zs[b, j] * inv_std[j]
+        g_ls[j] = acc - np.float32(ent_coef)
+    g = g_mu
+    for i in range(n_layers - 1, -1, -1):
+        if i < n_layers - 1:
+            _backprop_activation(g, hs[i + 1], tanh)
+        gW = ga[la[i, 0] : la[i, 0] + la[i, 2] * la[i, 3]].reshape(la[i, 3], la[i, 2])
+        gW[:, :] = np.dot(g.T, hs[i])
+        ga[la[i, 1] : la[i, 1] + la[i, 3]] = g.sum(axis=0)
+        if i:
+            W = pa[la[i, 0] : la[i, 0] + la[i, 2] * la[i, 3]].reshape(la[i, 3], la[i, 2])
+            g = np.dot(g, W)
+    return loss_pi, entropy, clipped
+
+
+@njit(cache=True)
 def _pass(obs, actions, logp_old, adv_r, adv_c, ret_r, ret_c, perm, bs, w_r, w_c, norm_minibatch,
-          pa, ga, ma, va, pc, gc, mc, vc, la, lc, log_std_at, tanh, hyper, steps, sums):
-    """One pass of minibatch steps over the epoch's data in the order ``perm`` (see the module doc).
+          pa, ga, ma, va, pc, gc, mc, vc, la, lc, log_std_at, tanh, hyper, steps, sums, actor=True):
+    """One pass of minibatch steps over the epoch's data in the order ``perm`` (see the module doc);
+    ``actor`` False: the critics' steps alone (CPO's regression passes: the policy's parts skipped,
+    its Adam untouched, its loss and entropy 0).
 
     ``pa``/``pc``: the policy's and the critics' flat parameters (``ga``/``gc`` gradient buffers,
     ``ma, va, mc, vc`` Adam's moments); ``la``: one row per policy layer (weight offset, bias
@@ -130,27 +207,17 @@ def _pass(obs, actions, logp_old, adv_r, adv_c, ret_r, ret_c, perm, bs, w_r, w_c
     clip fraction, added in place. Returns the number of minibatch steps, or -1 where a loss was
     NaN or infinite (the step it was found in is not taken).
     """
-    n, d_act = obs.shape[0], actions.shape[1]
+    n = obs.shape[0]
     clip, ent_coef, norm_coef, max_norm = hyper[0], hyper[1], hyper[2], hyper[3]
     lr_a, lr_c, beta1, beta2, eps = hyper[4], hyper[5], hyper[6], hyper[7], hyper[8]
     n_layers = la.shape[0]
-    log_std = pa[log_std_at : log_std_at + d_act]
-    half_log_2pi = 0.5 * math.log(2 * math.pi)
     count = 0
     for start in range(0, n - bs + 1, bs):
         idx = perm[start : start + bs]
         x = np.empty((bs, obs.shape[1]), np.float32)
         for b in range(bs):
             x[b] = obs[idx[b]]
-        # -- forward: the policy's mean, then both critics' values; every activation kept
-        hs = [x]
-        for i in range(n_layers):
-            W = pa[la[i, 0] : la[i, 0] + la[i, 2] * la[i, 3]].reshape(la[i, 3], la[i, 2])
-            z = np.dot(hs[-1], W.T) + pa[la[i, 1] : la[i, 1] + la[i, 3]]
-            if i < n_layers - 1:
-                _activate(z, tanh)
-            hs.append(z)
-        mu = hs[-1]
+        # -- forward: both critics' values (every activation kept); the policy's in _policy_grads
         hc = [[x], [x]]
         values = np.empty((2, bs), np.float32)
         for c in range(2):
@@ -167,59 +234,12 @@ def _pass(obs, actions, logp_old, adv_r, adv_c, ret_r, ret_c, perm, bs, w_r, w_c
         err_c = values[1] - ret_c[idx]
         loss_r = float(np.dot(err_r, err_r)) / bs
         loss_c = float(np.dot(err_c, err_c)) / bs
-        # -- the policy: clipped surrogate on the algorithm's advantage, minus the entropy bonus
-        ar, ac = adv_r[idx], adv_c[idx]
-        if norm_minibatch:
-            ar, ac = _standardize(ar), _standardize(ac)
-        adv = np.float32(w_r) * ar + np.float32(w_c) * ac
-        inv_std = np.exp(-log_std)
-        zs = (actions[idx] - mu) * inv_std
-        logp = np.empty(bs, np.float32)
-        for b in range(bs):
-            s = np.float32(0.0)
-            for j in range(d_act):
-                s += np.float32(-0.5) * zs[b, j] * zs[b, j] - log_std[j]
-            logp[b] = s - np.float32(half_log_2pi * d_act)
-        ratio = np.exp(logp - logp_old[idx])
-        lo, hi = np.float32(1.0 - clip), np.float32(1.0 + clip)
-        entropy = 0.0
-        for j in range(d_act):
-            entropy += 0.5 + half_log_2pi + float(log_std[j])
-        surrogate, clipped = 0.0, 0
-        g_logp = np.empty(bs, np.float32)
-        for b in range(bs):
-            r = ratio[b]
-            s1 = r * adv[b]
-            s2 = min(max(r, lo), hi) * adv[b]
-            surrogate += min(s1, s2)
-            # torch.minimum splits a tie's gradient in halves; torch.clamp passes it on [lo, hi]
-            w1 = np.float32(1.0) if s1 < s2 else (np.float32(0.5) if s1 == s2 else np.float32(0.0))
-            inside = np.float32(1.0) if lo <= r <= hi else np.float32(0.0)
-            g_logp[b] = np.float32(-1.0 / bs) * adv[b] * (w1 + (np.float32(1.0) - w1) * inside) * r
-            if abs(r - np.float32(1.0)) > clip:
-                clipped += 1
-        loss_pi = -surrogate / bs - ent_coef * entropy
+        loss_pi, entropy, clipped = 0.0, 0.0, 0
+        if actor:
+            loss_pi, entropy, clipped = _policy_grads(x, idx, actions, logp_old, adv_r, adv_c, bs, w_r, w_c,
+                                                      norm_minibatch, pa, ga, la, log_std_at, tanh, clip, ent_coef)
         if not (math.isfinite(loss_r) and math.isfinite(loss_c) and math.isfinite(loss_pi)):
             return -1
-        # -- backward through the policy
-        g_ls = ga[log_std_at : log_std_at + d_act]
-        g_mu = np.empty((bs, d_act), np.float32)
-        for j in range(d_act):
-            acc = np.float32(0.0)
-            for b in range(bs):
-                acc += g_logp[b] * (zs[b, j] * zs[b, j] - np.float32(1.0))
-                g_mu[b, j] = g_logp[b] * zs[b, j] * inv_std[j]
-            g_ls[j] = acc - np.float32(ent_coef)
-        g = g_mu
-        for i in range(n_layers - 1, -1, -1):
-            if i < n_layers - 1:
-                _backprop_activation(g, hs[i + 1], tanh)
-            gW = ga[la[i, 0] : la[i, 0] + la[i, 2] * la[i, 3]].reshape(la[i, 3], la[i, 2])
-            gW[:, :] = np.dot(g.T, hs[i])
-            ga[la[i, 1] : la[i, 1] + la[i, 3]] = g.sum(axis=0)
-            if i:
-                W = pa[la[i, 0] : la[i, 0] + la[i, 2] * la[i, 3]].reshape(la[i, 3], la[i, 2])
-                g = np.dot(g, W)
         # -- backward through both critics
         for c in range(2):
             err = err_r if c == 0 else err_c
@@ -237,8 +257,9 @@ def _pass(obs, actions, logp_old, adv_r, adv_c, ret_r, ret_c, perm, bs, w_r, w_c
         if norm_coef > 0:
             gc += np.float32(2 * norm_coef) * pc
         # -- the per-network clip and Adam
-        steps[0] += 1
-        _adam(pa, ga, ma, va, steps[0], lr_a, beta1, beta2, eps, max_norm)
+        if actor:
+            steps[0] += 1
+            _adam(pa, ga, ma, va, steps[0], lr_a, beta1, beta2, eps, max_norm)
         steps[1] += 1
         _adam(pc, gc, mc, vc, steps[1], lr_c, beta1, beta2, eps, max_norm)
         sums[0] += loss_pi
@@ -316,39 +337,53 @@ class NumbaPPOUpdate(NumpyPPOUpdate):
         self.log_std_at = pa.offsets[2 * n]
         self.tanh = algo.cfg.activation == "tanh"
 
+    def _hyper(self) -> np.ndarray:
+        cfg, groups = self.algo.cfg, self.algo.opt.param_groups
+        beta1, beta2 = groups[0]["betas"]
+        return np.array([cfg.clip, cfg.entropy_coef, cfg.critic_norm_coef, cfg.max_grad_norm, groups[0]["lr"],
+                         groups[1]["lr"], beta1, beta2, groups[0]["eps"]], np.float64)
+
     def update(self, data: dict, keys) -> dict:
+        return self._passes(data, keys, actor=True)
+
+    def critic_passes(self, data: dict) -> tuple[float, float]:
+        """``update_iters`` passes of the critics' minibatch steps alone, no early stop (CPO's
+        regression, :meth:`~evosafe.algos.cpo.CPO.update`): the mean reward and cost critic loss."""
+        row = self._passes(data, ("obs", "ret_r", "ret_c"), actor=False)
+        return row["Loss/Loss_reward_critic"], row["Loss/Loss_cost_critic"]
+
+    def _passes(self, data: dict, keys, actor: bool) -> dict:
         algo, cfg = self.algo, self.algo.cfg
-        w_r, w_c = advantage_weights(algo)
+        w_r, w_c = advantage_weights(algo) if actor else (0.0, 0.0)
         self.p_actor.gather()
         self.p_critic.gather()
         self._load_optimizer()
         arrays = {k: np.ascontiguousarray(data[k].numpy(), np.float32) for k in keys}
         n = arrays["obs"].shape[0]
+        empty = np.zeros((n, 1), np.float32)  # the critics' passes read no actions, log-probs or advantages
         adv_c = arrays.get("adv_c", np.zeros(n, np.float32))
-        full = {k: arrays[k] for k in ("obs", "actions", "logp")}
+        actions, logp, adv_r = arrays.get("actions", empty), arrays.get("logp", empty[:, 0]), arrays.get("adv_r", empty[:, 0])
         norm_minibatch = bool(cfg.adv_norm and cfg.adv_norm_scope == "minibatch")
-        groups = algo.opt.param_groups
-        beta1, beta2 = groups[0]["betas"]
-        hyper = np.array([cfg.clip, cfg.entropy_coef, cfg.critic_norm_coef, cfg.max_grad_norm, groups[0]["lr"],
-                          groups[1]["lr"], beta1, beta2, groups[0]["eps"]], np.float64)
+        hyper = self._hyper()
         steps = np.array(self.steps, np.int64)
         sums, count = np.zeros(5), 0
         kl, stop_iter = 0.0, cfg.update_iters
         try:
             for it in range(cfg.update_iters):
                 perm = torch.randperm(n, generator=algo.generator).numpy()
-                done = _pass(arrays["obs"], arrays["actions"], arrays["logp"], arrays["adv_r"], adv_c,
+                done = _pass(arrays["obs"], actions, logp, adv_r, adv_c,
                              arrays["ret_r"], arrays["ret_c"], perm, cfg.batch_size, w_r, w_c, norm_minibatch,
                              self.p_actor.vec, self.g_actor.vec, self.m[0].vec, self.v[0].vec,
                              self.p_critic.vec, self.g_critic.vec, self.m[1].vec, self.v[1].vec,
-                             self.la, self.lc, self.log_std_at, self.tanh, hyper, steps, sums)
+                             self.la, self.lc, self.log_std_at, self.tanh, hyper, steps, sums, actor)
                 if done < 0:
                     from ..errors import NonFinite
 
                     raise NonFinite("a loss became NaN or infinite")
                 count += done
-                kl = _mean_kl(full["obs"], full["actions"], full["logp"], self.p_actor.vec, self.la, self.log_std_at,
-                              self.tanh)
+                if not actor:
+                    continue
+                kl = _mean_kl(arrays["obs"], actions, logp, self.p_actor.vec, self.la, self.log_std_at, self.tanh)
                 if cfg.kl_early_stop and kl > cfg.target_kl:
                     stop_iter = it + 1
                     break
@@ -360,4 +395,3 @@ class NumbaPPOUpdate(NumpyPPOUpdate):
         means = (sums / max(count, 1)).tolist()
         return update_columns(algo.agent.cost_names, means[0], means[1], [means[2]], means[3], kl, stop_iter,
                               **{"Train/ClipFraction": means[4]})
-
