@@ -264,4 +264,4 @@ def test_the_update_checks_shadow_leaves_the_run_as_evosafe_train_trains_it(tmp_
     with contextlib.redirect_stdout(buf):
         ubc.report(str(tmp_path))
     text = buf.getvalue()
-    assert "## check" in text and "8 shadowed epochs" in text and "A1 (median" in text and "**Decision:" in text
+    assert "## check: ppo-lag" in text and "8 shadowed epochs" in text and "A1 (median" in text and "**The criterion" in text

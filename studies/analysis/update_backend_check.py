@@ -21,8 +21,9 @@ stopped (KL early stop). The run's own training is untouched: its ``progress.csv
         studies/update_backend_check_turtlebot3.yaml --out ../ubc-runs [--workers 2]
     python studies/analysis/update_backend_check.py report ../ubc-runs
 
-``report`` prints the study's tables and its criterion's verdict for each experiment folder
-under the output (the protocol's criterion as code).
+``report`` prints the study's tables and its criterion's verdict for each pair of algorithm
+folders ``NAME-torch`` / ``NAME-numba`` of each experiment folder under the output (the
+protocol's criterion as code).
 
 A run that finished is skipped; one that was interrupted resumes from its checkpoint (its
 ``shadow.csv`` rows after the checkpoint are dropped and recomputed).
@@ -133,7 +134,12 @@ def _work(args):
 
 
 # -- the report: the protocol's criterion as code ---------------------------------------------
-PATHS = ("ppo-lag-torch", "ppo-lag-numba")
+
+def pairs(exp_dir: str) -> list[tuple[str, str]]:
+    """The experiment folder's ``(NAME-torch, NAME-numba)`` algorithm folders, by name."""
+    names = set(os.listdir(exp_dir))
+    return [(n, n[: -len("torch")] + "numba") for n in sorted(names) if n.endswith("-torch")
+            and n[: -len("torch")] + "numba" in names]
 
 
 def _rows(run_dir: str, name: str) -> list[dict]:
@@ -158,12 +164,13 @@ def _window(rows: list[dict], column: str, first: bool, k: int = 10) -> float:
     return float(np.mean([float(r[column]) for r in part]))
 
 
-def check(exp_dir: str) -> tuple[list[str], bool]:
-    """The markdown section of one experiment folder and whether its criterion holds."""
+def check(exp_dir: str, paths: tuple[str, str]) -> tuple[list[str], bool]:
+    """The markdown section of one algorithm's pair of paths in one experiment folder, and
+    whether its criterion holds."""
     import numpy as np
     from scipy import stats
 
-    torch_runs, numba_runs = _runs(exp_dir, PATHS[0]), _runs(exp_dir, PATHS[1])
+    torch_runs, numba_runs = _runs(exp_dir, paths[0]), _runs(exp_dir, paths[1])
     seeds = sorted(set(torch_runs) & set(numba_runs))
     if not seeds or sorted(torch_runs) != sorted(numba_runs):
         raise SystemExit(f"{exp_dir}: the two paths' seeds differ ({sorted(torch_runs)}, {sorted(numba_runs)})")
@@ -176,7 +183,7 @@ def check(exp_dir: str) -> tuple[list[str], bool]:
     a2 = np.quantile(e_n, 0.9) <= 2 * np.quantile(e_t, 0.9)
     a3 = same_n >= same_t - 0.05
     yes = lambda ok: "**yes**" if ok else "**no**"  # noqa: E731
-    out = [f"## {os.path.basename(os.path.normpath(exp_dir))}", "",
+    out = [f"## {os.path.basename(os.path.normpath(exp_dir))}: {paths[0][: -len('-torch')]}", "",
            f"Seeds {', '.join(map(str, seeds))}; {len(shadow)} shadowed epochs of the torch runs.", "",
            "| shadow: distance from the float64 update, relative to its step | torch (float32) | compiled (numba) |",
            "|---|---:|---:|",
@@ -186,42 +193,43 @@ def check(exp_dir: str) -> tuple[list[str], bool]:
            f"| early stop at the float64 update's pass | {same_t:.1%} | {same_n:.1%} |", "",
            f"A1 (median at most twice torch's): {yes(a1)}; A2 (90th percentile at most twice torch's): {yes(a2)}; "
            f"A3 (same early stop, within 5 points of torch's share): {yes(a3)}.", ""]
-    rows = {p: {s: _rows(runs[s], "progress.csv") for s in seeds} for p, runs in zip(PATHS, (torch_runs, numba_runs))}
+    rows = {p: {s: _rows(runs[s], "progress.csv") for s in seeds} for p, runs in zip(paths, (torch_runs, numba_runs))}
     m = {p: {(c, f): np.array([_window(rows[p][s], c, f) for s in seeds]) for c in ("Metrics/EpRet", "Metrics/EpCost")
-             for f in (True, False)} for p in PATHS}
+             for f in (True, False)} for p in paths}
     out += ["| path | return, first 10 epochs | return, last 10 | cost, first 10 | cost, last 10 |", "|---|---:|---:|---:|---:|"]
-    for p in PATHS:
+    for p in paths:
         cells = [f"{m[p][(c, f)].mean():.2f} +- {m[p][(c, f)].std(ddof=1):.2f}"
                  for c in ("Metrics/EpRet", "Metrics/EpCost") for f in (True, False)]
         out.append(f"| {p.split('-')[-1]} | " + " | ".join(cells) + " |")
     diffs = []
     for c, what in (("Metrics/EpRet", "return"), ("Metrics/EpCost", "cost")):
-        d = m[PATHS[1]][(c, False)] - m[PATHS[0]][(c, False)]
+        d = m[paths[1]][(c, False)] - m[paths[0]][(c, False)]
         half = stats.t.ppf(0.975, len(d) - 1) * d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
         diffs.append(f"{what} {d.mean():+.2f} [{d.mean() - half:+.2f}, {d.mean() + half:+.2f}]")
-    gain = {p: m[p][("Metrics/EpRet", False)].mean() - m[p][("Metrics/EpRet", True)].mean() for p in PATHS}
+    gain = {p: m[p][("Metrics/EpRet", False)].mean() - m[p][("Metrics/EpRet", True)].mean() for p in paths}
     b1 = all(g >= 2 for g in gain.values())
-    rt, rn = m[PATHS[0]][("Metrics/EpRet", False)], m[PATHS[1]][("Metrics/EpRet", False)]
-    ct, cn = m[PATHS[0]][("Metrics/EpCost", False)], m[PATHS[1]][("Metrics/EpCost", False)]
+    rt, rn = m[paths[0]][("Metrics/EpRet", False)], m[paths[1]][("Metrics/EpRet", False)]
+    ct, cn = m[paths[0]][("Metrics/EpCost", False)], m[paths[1]][("Metrics/EpCost", False)]
     b2 = rn.mean() >= rt.mean() - 2 * rt.std(ddof=1) and cn.mean() <= ct.mean() + 2 * ct.std(ddof=1)
     out += ["", f"Paired over the seeds, last 10 epochs, compiled minus torch (95 % t interval): {'; '.join(diffs)}.", "",
-            f"B1 (both learn: gain {gain[PATHS[0]]:.2f} torch, {gain[PATHS[1]]:.2f} compiled, at least 2 each): {yes(b1)}; "
+            f"B1 (both learn: gain {gain[paths[0]]:.2f} torch, {gain[paths[1]]:.2f} compiled, at least 2 each): {yes(b1)}; "
             f"B2 (compiled not worse by more than twice torch's seed std, return and cost): {yes(b2)}.", ""]
     return out, bool(a1 and a2 and a3 and b1 and b2)
 
 
 def report(out_dir: str) -> int:
     """Every experiment folder under ``out_dir``, then the decision."""
-    exps = sorted(d for d in os.listdir(out_dir) if os.path.isdir(os.path.join(out_dir, d, PATHS[0])))
-    if not exps:
-        raise SystemExit(f"{out_dir}: no experiment folder with {PATHS[0]} runs")
+    exps = sorted(d for d in os.listdir(out_dir) if os.path.isdir(os.path.join(out_dir, d)))
+    found = [(e, pair) for e in exps for pair in pairs(os.path.join(out_dir, e))]
+    if not found:
+        raise SystemExit(f"{out_dir}: no experiment folder with NAME-torch and NAME-numba runs")
     lines, ok = ["# The update check: results", ""], []
-    for e in exps:
-        section, holds = check(os.path.join(out_dir, e))
+    for e, pair in found:
+        section, holds = check(os.path.join(out_dir, e), pair)
         lines += section
         ok.append(holds)
-    lines.append("**Decision: the criterion holds on every task; the default becomes `auto`.**" if all(ok) else
-                 "**Decision: the criterion does not hold on every task; the default stays `torch`.**")
+    lines.append("**The criterion holds on every task and algorithm checked.**" if all(ok) else
+                 "**The criterion does not hold on every task and algorithm checked.**")
     print("\n".join(lines))
     return 0
 
