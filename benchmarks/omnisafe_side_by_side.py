@@ -1,11 +1,10 @@
 """Training speed beside OmniSafe 0.5.0: Lagrangian PPO on SafetyPointGoal1-v0 at OmniSafe's settings.
 
 Both libraries train the same short runs, seeds interleaved (OmniSafe seed 0, evosafe seed 0
-with the compiled update (``--update-backend auto``), then the torch update (the default), then
-the NumPy one,
-OmniSafe seed 1, ...), so that a busy moment of this shared machine hits all: 1 env, 2000 steps
-per epoch, 40 update passes, minibatches of 64, one torch thread, cost limit 25. env-steps/s is
-the run's steps over its training time (OmniSafe: ``agent.learn()``; evosafe: ``Time/Total`` of
+with the compiled update (``--update-backend auto``), then the torch update, then the NumPy one,
+OmniSafe seed 1, ...; each row names its path, and which is the default), so that a busy moment
+of this shared machine hits all: 1 env, 2000 steps per epoch, 40 update passes, minibatches of
+64, one torch thread, cost limit 25. env-steps/s is the run's steps over its training time (OmniSafe: ``agent.learn()``; evosafe: ``Time/Total`` of
 progress.csv; interpreter start-up and environment construction excluded from both).
 
 OmniSafe is a measuring instrument, never a dependency: build its venv with
@@ -83,8 +82,13 @@ def main():
     print()
     print("| library | env-steps/s per seed | median |")
     print("|---|---|---:|")
-    rows = (("OmniSafe 0.5.0 PPOLag", omni), ("evosafe ppo-lag, --update-backend auto (compiled)", ours),
-            ("evosafe ppo-lag, torch update (the default)", ours_torch), ("evosafe ppo-lag, --update-backend numpy", ours_np))
+    from evosafe.config import make_config
+
+    default = make_config({}).update_backend
+    mark = lambda b: " (the default)" if b == default else ""  # noqa: E731
+    rows = (("OmniSafe 0.5.0 PPOLag", omni), (f"evosafe ppo-lag, --update-backend auto (compiled){mark('auto')}", ours),
+            (f"evosafe ppo-lag, --update-backend torch{mark('torch')}", ours_torch),
+            (f"evosafe ppo-lag, --update-backend numpy{mark('numpy')}", ours_np))
     for name, rates in rows:
         print(f"| {name} | {', '.join(f'{r:,.0f}' for r in rates)} | {statistics.median(rates):,.0f} |")
     print()

@@ -84,7 +84,11 @@ def main() -> int:
         rollout_t, update_t = train_us("torch", args.epochs, tmp)
     print(f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}; {ENV}, OmniSafe's settings")
     print()
-    print("| part of a training step | compiled update (auto), us | torch update (the default), us |")
+    from evosafe.config import make_config
+
+    default = make_config({}).update_backend
+    mark = lambda b: " (the default)" if b == default else ""  # noqa: E731
+    print(f"| part of a training step | compiled update (auto){mark('auto')}, us | torch update{mark('torch')}, us |")
     print("|---|---:|---:|")
     rows = [(f"physics ({n} mj_step calls)", physics, physics),
             ("the task in Python and the adapter", step - physics, step - physics),

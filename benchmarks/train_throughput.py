@@ -10,9 +10,9 @@ i.e. the evolution's evaluation steps are counted for SM-PPO. Settings:
 * SafetyPointGoal1-v0 with OmniSafe's reference settings: 1 env, 2000 steps per epoch,
   40 update passes, minibatch 64 (``benchmarks/omnisafe_side_by_side.py`` measures OmniSafe 0.5.0
   beside it in one run);
-* each with the torch update (the default), with the compiled one (``--update-backend auto``:
-  numba for the PPO family with one cost) and for PPO the NumPy one (``--update-backend numpy``),
-  in one run so that their ratios compare.
+* each with the compiled update (``--update-backend auto``: numba wherever it applies), with the
+  torch update and for PPO the NumPy one (``--update-backend numpy``), each row naming its path
+  (and which is the default), in one run so that their ratios compare.
 
     python benchmarks/train_throughput.py [--quick]
 """
@@ -28,22 +28,28 @@ import tempfile
 
 PG1 = ["--env", "SafetyPointGoal1-v0", "--num-envs", "1", "--steps-per-epoch", "2000", "--update-iters", "40",
        "--batch-size", "64"]
+TB3 = ["--env", "TurtleBot3Nav-v0"]
+SM = ["--algo", "sm-ppo", "--env", "TurtleBot3Nav-v0"]
+# (what, flags, update path, steps, target env-steps/s); every row names its path
 ROWS = [
-    ("TurtleBot3Nav-v0, preset (32 envs, 8192/epoch, mb 1024, 10 passes), update_backend auto (compiled)",
-     ["--env", "TurtleBot3Nav-v0", "--update-backend", "auto"], 8192 * 12, 10_000),
-    ("TurtleBot3Nav-v0, preset, update_backend torch (the default)",
-     ["--env", "TurtleBot3Nav-v0"], 8192 * 12, 10_000),
-    ("TurtleBot3Nav-v0, preset, update_backend numpy",
-     ["--env", "TurtleBot3Nav-v0", "--update-backend", "numpy"], 8192 * 12, 10_000),
-    ("SM-PPO, TurtleBot3Nav-v0, preset, defaults, evaluation steps included, update_backend auto",
-     ["--algo", "sm-ppo", "--env", "TurtleBot3Nav-v0", "--update-backend", "auto"], 8192 * 40, 20_000),
-    ("SM-PPO, the same, update_backend torch (the default)",
-     ["--algo", "sm-ppo", "--env", "TurtleBot3Nav-v0"], 8192 * 40, 20_000),
-    ("SafetyPointGoal1-v0, 1 env, 2000/epoch, 40 passes, mb 64, update_backend auto",
-     [*PG1, "--update-backend", "auto"], 2000 * 5, 2_000),
-    ("SafetyPointGoal1-v0, same, update_backend torch (the default)", PG1, 2000 * 5, 500),
-    ("SafetyPointGoal1-v0, same, update_backend numpy", [*PG1, "--update-backend", "numpy"], 2000 * 5, 500),
+    ("TurtleBot3Nav-v0, preset (32 envs, 8192/epoch, mb 1024, 10 passes)", TB3, "auto", 8192 * 12, 10_000),
+    ("TurtleBot3Nav-v0, preset", TB3, "torch", 8192 * 12, 10_000),
+    ("TurtleBot3Nav-v0, preset", TB3, "numpy", 8192 * 12, 10_000),
+    ("SM-PPO, TurtleBot3Nav-v0, preset, defaults, evaluation steps included", SM, "auto", 8192 * 40, 20_000),
+    ("SM-PPO, the same", SM, "torch", 8192 * 40, 20_000),
+    ("SafetyPointGoal1-v0, 1 env, 2000/epoch, 40 passes, mb 64", PG1, "auto", 2000 * 5, 2_000),
+    ("SafetyPointGoal1-v0, same", PG1, "torch", 2000 * 5, 500),
+    ("SafetyPointGoal1-v0, same", PG1, "numpy", 2000 * 5, 500),
 ]
+
+
+def path_label(backend: str) -> str:
+    """``update_backend X``, with ``(compiled)`` for auto and ``(the default)`` on the default's row."""
+    from evosafe.config import make_config
+
+    default = make_config({}).update_backend
+    return f"update_backend {backend}" + (" (compiled)" if backend == "auto" else "") + (
+        " (the default)" if backend == default else "")
 
 
 def run(args, steps, tmp):
@@ -68,9 +74,10 @@ def main():
     print("| run | env-steps/s | mean update passes | target | met |")
     print("|---|---:|---:|---:|:-:|")
     with tempfile.TemporaryDirectory() as tmp:
-        for name, flags, steps, target in ROWS:
-            sps, stop = run(flags, steps // 2 if args.quick else steps, tmp)
-            print(f"| {name} | {sps:,.0f} | {stop:.1f} | {target:,} | {'yes' if sps >= target else 'NO'} |")
+        for name, flags, backend, steps, target in ROWS:
+            sps, stop = run([*flags, "--update-backend", backend], steps // 2 if args.quick else steps, tmp)
+            print(f"| {name}, {path_label(backend)} | {sps:,.0f} | {stop:.1f} | {target:,} | "
+                  f"{'yes' if sps >= target else 'NO'} |")
 
 
 if __name__ == "__main__":
