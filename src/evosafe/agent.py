@@ -305,9 +305,10 @@ class Agent(nn.Module):
     def actor_parameters(self):
         return list(self.actor.parameters()) + [self.log_std]
 
-    def log_prob(self, obs_n: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """``log pi(a|s)`` summed over action dimensions (the Gaussian density written out)."""
-        z = (actions - self.actor(obs_n)) * torch.exp(-self.log_std)
+    def log_prob(self, obs_n: torch.Tensor, actions: torch.Tensor, mean: torch.Tensor | None = None) -> torch.Tensor:
+        """``log pi(a|s)`` summed over action dimensions (the Gaussian density written out);
+        ``mean``: ``actor(obs_n)`` where the caller has it already."""
+        z = (actions - (self.actor(obs_n) if mean is None else mean)) * torch.exp(-self.log_std)
         return (-0.5 * z**2 - self.log_std).sum(-1) - 0.5 * math.log(2 * math.pi) * actions.shape[-1]
 
     def entropy(self) -> torch.Tensor:

@@ -265,12 +265,13 @@ class CPO(PPO):
         self.c = [ci if math.isnan(j) else value(float(j), d) for ci, j, d in zip(self.c, ep_cost, self.limits)]
         return {}
 
-    def kl(self, obs, mean_old, log_std_old):
+    def kl(self, obs, mean_old, log_std_old, mean=None):
         """KL(pi_old || pi) of the diagonal Gaussians in closed form, averaged over states and
         summed over action dimensions: the policies' KL (``--cpo-kl mean``: OmniSafe's variant,
-        :func:`~evosafe.algos.cpo_omnisafe.mean_over_actions`)."""
+        :func:`~evosafe.algos.cpo_omnisafe.mean_over_actions`); ``mean``: ``actor(obs)`` where
+        the caller has it already."""
         a = self.agent
-        mean, log_std = a.actor(obs), a.log_std
+        mean, log_std = a.actor(obs) if mean is None else mean, a.log_std
         var_old, var = torch.exp(2 * log_std_old), torch.exp(2 * log_std)
         kl = log_std - log_std_old + (var_old + (mean_old - mean) ** 2) / (2 * var) - 0.5
         return kl.sum(-1).mean() if self.cfg.cpo_kl == "sum" else mean_over_actions(kl)
@@ -298,9 +299,10 @@ class CPO(PPO):
 
         return fvps
 
-    def surrogates(self, data, adv_r, adv_c):
-        """The reward and cost surrogates (with k > 1 constraints the cost surrogate is ``(k,)``)."""
-        ratio = torch.exp(self.agent.log_prob(data["obs"], data["actions"]) - data["logp"])
+    def surrogates(self, data, adv_r, adv_c, mean=None):
+        """The reward and cost surrogates (with k > 1 constraints the cost surrogate is ``(k,)``);
+        ``mean``: the policy's mean on ``data["obs"]`` where the caller has it already."""
+        ratio = torch.exp(self.agent.log_prob(data["obs"], data["actions"], mean) - data["logp"])
         if adv_c.ndim == 2:
             return (ratio * adv_r).mean(), (ratio[:, None] * adv_c).mean(0)
         return (ratio * adv_r).mean(), (ratio * adv_c).mean()
@@ -357,9 +359,10 @@ class CPO(PPO):
         with torch.no_grad():
             for j in range(cfg.line_search_steps):
                 vector_to_parameters(theta_old + frac * step, params)
-                new_r, new_c = self.surrogates(data, lin.adv_r, lin.adv_c)
+                mean = self.agent.actor(data["obs"])  # one forward a try, for the surrogates and the KL
+                new_r, new_c = self.surrogates(data, lin.adv_r, lin.adv_c, mean)
                 new_r, new_c = float(new_r), new_c.double().reshape(-1)
-                kl = float(self.kl(data["obs"], lin.mean_old, lin.log_std_old))
+                kl = float(self.kl(data["obs"], lin.mean_old, lin.log_std_old, mean))
                 ok = math.isfinite(new_r) and bool(torch.isfinite(new_c).all()) and kl <= cfg.cpo_trust_region
                 ok = ok and (case <= 1 or new_r >= r_before)
                 ok = ok and bool((new_c - c_before <= slack).all())
