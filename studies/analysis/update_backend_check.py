@@ -158,10 +158,12 @@ def _runs(exp_dir: str, path: str) -> dict:
 
 
 def _window(rows: list[dict], column: str, first: bool, k: int = 10) -> float:
+    """The mean of ``column`` over the run's first or last ``k`` epochs; an epoch before any
+    episode had ended has no value (NaN) and is left out (TurtleBot3's first epoch)."""
     import numpy as np
 
     part = rows[:k] if first else rows[-k:]
-    return float(np.mean([float(r[column]) for r in part]))
+    return float(np.nanmean([float(r[column]) for r in part]))
 
 
 def check(exp_dir: str, paths: tuple[str, str]) -> tuple[list[str], bool]:
