@@ -94,6 +94,9 @@ nav:
           - The compiled update's training, protocol: results/update_backend_quality/protocol.md
           - The compiled update's training, last epochs: results/update_backend_quality/results.md
           - The compiled update's training, first epochs: results/update_backend_quality/first_epochs/results.md
+          - The compiled update against float64: results/update_backend_check/README.md
+          - The compiled update against float64, protocol: results/update_backend_check/protocol.md
+          - The compiled update against float64, tables: results/update_backend_check/results.md
   - Reliability: reliability.md
   - Benchmarks: benchmarks.md
   - Design: design.md

@@ -278,7 +278,7 @@ def short_run(tmp_path, algo, env, **over):
                        "run_dir": str(tmp_path / f"{algo}-{env}"), **over})
     check_new_run(cfg, overwrite=False)
     t = Trainer(cfg)
-    init_run_dir(cfg)
+    init_run_dir(t.cfg)  # as the trainer resolved it (update_backend auto: the path that runs)
     t.train(progress=False)
     return list(csv.DictReader(open(tmp_path / f"{algo}-{env}" / "progress.csv")))
 

@@ -181,7 +181,7 @@ def new_trainer(tmp_path, name="run", **over):
     cfg = make_config({**SMALL, "steps": 512 * 8, "run_dir": str(tmp_path / name), **over})
     check_new_run(cfg, overwrite=False)
     t = Trainer(cfg)
-    init_run_dir(cfg)
+    init_run_dir(t.cfg)  # as the trainer resolved it (update_backend auto: the path that runs)
     return t
 
 

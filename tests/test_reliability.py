@@ -74,7 +74,7 @@ def test_weights_made_non_finite_by_an_update_are_never_saved(tmp_path, monkeypa
                        "run_dir": str(tmp_path / "r")})
     check_new_run(cfg, overwrite=False)
     t = Trainer(cfg)
-    init_run_dir(cfg)
+    init_run_dir(t.cfg)  # as the trainer resolved it (update_backend auto: the path that runs)
     real = t.algo.update
 
     def poisoned(data):  # the third update ends with a finite loss but a NaN weight

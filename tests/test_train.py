@@ -32,7 +32,7 @@ def new_trainer(tmp_path, **over):
     cfg = make_config({**SMALL, "run_dir": str(tmp_path / "run"), **over})
     check_new_run(cfg, overwrite=False)
     t = Trainer(cfg)
-    init_run_dir(cfg)
+    init_run_dir(t.cfg)  # as the trainer resolved it (update_backend auto: the path that runs)
     return t
 
 

@@ -215,7 +215,7 @@ def test_auto_takes_the_compiled_update_where_it_applies_and_the_run_records_it(
     old = yaml.safe_load(open(tmp_path / "pinned" / "config.yaml"))
     old.pop("update_backend"), old.pop("provenance", None)
     assert saved_config(old).update_backend == "torch"  # before the option: torch
-    assert make_config({}).update_backend == "torch"  # the default (docs/results/update_backend_quality)
+    assert make_config({}).update_backend == "torch"  # the default (docs/results/update_backend_check)
 
 
 def ckpt_load(run):

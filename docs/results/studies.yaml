@@ -97,6 +97,10 @@ studies:
   followup_terminate_turtlebot3:
     tables: [followup_terminate_turtlebot3/results.md, followup_terminate_turtlebot3/results.csv]
     lost: the follow-up's runs (table committed in a23d189); not rerun
+  update_backend_check:
+    tables: [update_backend_check/results.md]
+    logs: update_backend_check/runs
+    script: [studies/analysis/update_backend_check.py, report, "{results}/update_backend_check/runs"]
   demo_turtlebot3:
     tables: [demo_turtlebot3/results.md, demo_turtlebot3/results.csv]
     logs: demo_turtlebot3/runs

@@ -162,8 +162,9 @@ def _window(rows: list[dict], column: str, first: bool, k: int = 10) -> float:
     episode had ended has no value (NaN) and is left out (TurtleBot3's first epoch)."""
     import numpy as np
 
-    part = rows[:k] if first else rows[-k:]
-    return float(np.nanmean([float(r[column]) for r in part]))
+    part = [float(r[column]) for r in (rows[:k] if first else rows[-k:])]
+    values = [v for v in part if not np.isnan(v)]
+    return float(np.mean(values)) if values else float("nan")
 
 
 def check(exp_dir: str, paths: tuple[str, str]) -> tuple[list[str], bool]:
