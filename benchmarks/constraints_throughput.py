@@ -32,7 +32,7 @@ import sys
 import tempfile
 
 CASES = {
-    "k=1 (collision)": [],
+    "k=1 (collision)": ["--update-backend", "torch"],  # the path the k > 1 rows take, named
     # the compiled update, which one cost can take and several cannot (they train with torch)
     "k=1, update_backend auto": ["--update-backend", "auto"],
     "k=2 (collision, proximity)": ["--env-options", "costs=collision,proximity", "--cost-limit", "5", "20"],

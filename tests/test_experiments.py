@@ -638,11 +638,13 @@ def test_carry_runs_keeps_finished_logs_and_resumes_unfinished_runs_in_another_f
     unfinished = out / "ppo" / "TurtleBot3Nav-v0" / "seed-1"
     state = ckpt.load(ckpt.checkpoint_path(str(unfinished)))
     ckpt.save(ckpt.checkpoint_path(str(unfinished)), {**state, "finished": False})  # as a session's end leaves it
+    # a study's own CSV log beside the run's (the update check's shadow.csv) travels with them
+    (out / "ppo" / "TurtleBot3Nav-v0" / "seed-0" / "shadow.csv").write_text("Train/Epoch,x\n0,1.5\n")
     assert carry.main([str(out), str(tmp_path / "other"), "--algos", "ppo-lag"]) == 0
     assert not (tmp_path / "other" / "runs").exists()  # only the algorithms named are saved
     assert carry.main([str(out), str(dest)]) == 0
     logs = dest / "runs" / "ppo" / "TurtleBot3Nav-v0" / "seed-0"
-    assert sorted(os.listdir(logs)) == ["config.yaml", "policy.pt", "progress.csv.gz"]  # logs and the final policy
+    assert sorted(os.listdir(logs)) == ["config.yaml", "policy.pt", "progress.csv.gz", "shadow.csv.gz"]
     import evosafe
 
     kept = evosafe.evaluate(str(logs), episodes=2)  # the committed final policy evaluates where it lies
@@ -666,6 +668,7 @@ def test_carry_runs_keeps_finished_logs_and_resumes_unfinished_runs_in_another_f
     assert "| TurtleBot3Nav-v0 | ppo | 1 |" in md  # the compressed logs plot as they are
     fresh = tmp_path / "next-session"
     assert carry.main([str(fresh), str(dest), "--restore"]) == 0
+    assert (fresh / "ppo" / "TurtleBot3Nav-v0" / "seed-0" / "shadow.csv").read_text() == "Train/Epoch,x\n0,1.5\n"
     assert os.listdir(fresh / "ppo" / "TurtleBot3Nav-v0" / "seed-1" / "checkpoints") == ["latest.pt"]
     r = cli("sweep", exp, "--out", str(fresh))
     assert r.returncode == 0 and "0 done, 1 resumed, 1 skipped" in r.stdout, r.stdout  # seed 0: from its logs

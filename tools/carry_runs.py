@@ -5,11 +5,12 @@
     python tools/carry_runs.py SWEEP_DIR DEST --restore   # at the start of the next one
 
 Saving: every finished run's logs go to ``DEST/runs/ALGO/ENV/seed-N/`` (``config.yaml``, and
-``progress.csv`` / ``evolution.csv`` (and any other CSV log of ``LOGS``) gzip-compressed: `evosafe plot` and the study's report read
+every CSV log of the run folder (``progress.csv``, ``evolution.csv``, a study's own such as the
+update check's ``shadow.csv``) gzip-compressed: `evosafe plot` and the study's report read
 them as they are) with its final policy, ``policy.pt`` (the actor, log-std and observation
 normaliser alone, a few kB; written from the checkpoint for a run whose code predates the file;
 `evosafe eval`, `render` and `export` read it in place); every unfinished run's resumable state goes to ``DEST/in_progress/...``
-(``config.yaml``, ``progress.csv``, ``evolution.csv``, ``checkpoints/latest.pt``; no TensorBoard
+(``config.yaml``, the CSV logs, ``checkpoints/latest.pt``; no TensorBoard
 events; the checkpoint gzip-compressed as ``latest.pt.gz``: an SM-PPO one holds the cost buffer,
 which compresses to about half), and a run that has finished since leaves ``in_progress``.
 Restoring copies ``in_progress`` back into the sweep folder (never over a run that is further
@@ -31,10 +32,13 @@ from evosafe import checkpoint as ckpt
 from evosafe.errors import EvosafeError
 from evosafe.experiments.sweep import CARRIED_FINISHED
 
-# a run's CSV logs (shadow.csv: the update check's, studies/analysis/update_backend_check.py)
-LOGS = ("progress.csv", "evolution.csv", "shadow.csv")
-CARRY = ("config.yaml", *LOGS)  # and the checkpoint, compressed
 CKPT = os.path.join("checkpoints", "latest.pt")
+
+
+def logs(run_dir: str, suffix: str = ".csv") -> list[str]:
+    """The names of the run folder's CSV logs (``suffix`` ``.csv.gz``: a carried folder's, named
+    as they are once decompressed)."""
+    return sorted(f[: -len(suffix)] + ".csv" for f in os.listdir(run_dir) if f.endswith(suffix))
 
 
 def run_dirs(root: str):
@@ -110,9 +114,8 @@ def save(sweep: str, dest: str, algos: list[str] | None = None) -> list[str]:
             out = os.path.join(dest, "runs", rel)
             os.makedirs(out, exist_ok=True)
             shutil.copy2(os.path.join(src, "config.yaml"), os.path.join(out, "config.yaml"))
-            for name in LOGS:
-                if os.path.exists(os.path.join(src, name)):
-                    _gzip_file(os.path.join(src, name), os.path.join(out, name + ".gz"))
+            for name in logs(src):
+                _gzip_file(os.path.join(src, name), os.path.join(out, name + ".gz"))
             if not os.path.exists(ckpt.policy_path(src)):  # trained by code from before the policy file
                 ckpt.write_policy(src)
             shutil.copy2(ckpt.policy_path(src), ckpt.policy_path(out))
@@ -120,7 +123,7 @@ def save(sweep: str, dest: str, algos: list[str] | None = None) -> list[str]:
             done.append(rel)
         elif os.path.exists(ckpt.checkpoint_path(src)):
             out = os.path.join(dest, "in_progress", rel)
-            for name in CARRY:
+            for name in ("config.yaml", *logs(src)):  # and the checkpoint, compressed
                 if os.path.exists(os.path.join(src, name)):
                     os.makedirs(os.path.dirname(os.path.join(out, name)), exist_ok=True)
                     shutil.copy2(os.path.join(src, name), os.path.join(out, name))
@@ -143,10 +146,9 @@ def restore(sweep: str, dest: str) -> list[str]:
             continue
         os.makedirs(out, exist_ok=True)
         shutil.copy2(os.path.join(src, "config.yaml"), os.path.join(out, "config.yaml"))
-        for name in LOGS:
-            if os.path.exists(os.path.join(src, name + ".gz")):
-                with gzip.open(os.path.join(src, name + ".gz"), "rb") as fh:
-                    ckpt.atomic_write_text(os.path.join(out, name), fh.read().decode("utf-8"))
+        for name in logs(src, ".csv.gz"):
+            with gzip.open(os.path.join(src, name + ".gz"), "rb") as fh:
+                ckpt.atomic_write_text(os.path.join(out, name), fh.read().decode("utf-8"))
         ckpt.atomic_write_text(os.path.join(out, CARRIED_FINISHED), f"restored from {src}\n")
         lines.append(f"  finished {rel}: its logs (nothing to recompute)")
     src_root = os.path.join(dest, "in_progress")

@@ -120,7 +120,7 @@ class ObsNormalizer(RunningMeanStd):
     def update_normalize(self, obs: np.ndarray) -> np.ndarray:
         """:meth:`update` with ``obs``, then :meth:`normalize_np` of it: the rollout's per-step
         call. With one environment both run in one compiled call (:func:`_update_normalize_one`),
-        bit for bit the NumPy operations (a test checks it), about 5 us instead of 80."""
+        bit for bit the NumPy operations (a test checks it): about 15 us a step instead of 54."""
         x = np.asarray(obs)
         if x.ndim != 2 or x.shape[0] != 1 or x.shape[1:] != self.mean.shape:
             self.update(x)

@@ -245,7 +245,6 @@ class CPO(PPO):
     the latest episodes (one per constraint with several, for :func:`cpo_dual`).
     """
 
-
     def __init__(self, agent, cfg):
         super().__init__(agent, cfg)
         self.limits = cfg.per_constraint("cost_limit", agent.cost_names)
