@@ -265,3 +265,46 @@ def test_the_update_checks_shadow_leaves_the_run_as_evosafe_train_trains_it(tmp_
         ubc.report(str(tmp_path))
     text = buf.getvalue()
     assert "## check: ppo-lag" in text and "8 shadowed epochs" in text and "A1 (median" in text and "**The criterion" in text
+
+
+def test_the_update_checks_verdicts_follow_its_protocol_on_numbers_worked_out_by_hand(tmp_path):
+    # two seeds of made-up logs: the compiled path twice as far from float64 as torch at the median
+    # (A1 holds at exactly 2x), 3x in the tail (A2 fails), and a cost beyond torch's mean + 2 std
+    import contextlib
+    import importlib.util
+    import io
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("ubc", os.path.join(root, "studies", "analysis", "update_backend_check.py"))
+    ubc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ubc)
+    exp = tmp_path / "out" / "task"
+    for seed, (ret_t, ret_n, cost_t, cost_n) in {0: (10.0, 10.0, 20.0, 40.0), 1: (12.0, 12.0, 22.0, 40.0)}.items():
+        for path, ret, cost in (("torch", ret_t, cost_t), ("numba", ret_n, cost_n)):
+            run = exp / f"ppo-lag-{path}" / "Env-v0" / f"seed-{seed}"
+            run.mkdir(parents=True)
+            rows = ["Train/Epoch,Metrics/EpRet,Metrics/EpCost"] + [f"{e},{0.0 if e < 10 else ret},{cost}" for e in range(20)]
+            (run / "progress.csv").write_text("\n".join(rows) + "\n")
+            if path == "torch":  # errors 1..10 (x 1e-3) for torch, 2x them for numba but 3x the largest
+                lines = ["Train/Epoch,update_norm,err_torch,err_numba,stop_f64,stop_torch,stop_numba"]
+                for e in range(10):
+                    t = (e + 1) * 1e-3
+                    lines.append(f"{e},1.0,{t},{3 * t if e == 9 else 2 * t},40,40,{40 if e else 39}")
+                (run / "shadow.csv").write_text("\n".join(lines) + "\n")
+    section, holds = ubc.check(str(exp), ("ppo-lag-torch", "ppo-lag-numba"))
+    text = "\n".join(section)
+    # A1: medians 5.5e-3 and 0.011 over the 20 rows: exactly 2x, holds; A2: 90th percentiles
+    # (linear, position 17.1 of 0..19) 9e-3 + 0.1 x 1e-3 = 0.0091 and 0.018 + 0.1 x 0.012 = 0.0192:
+    # 2.1x, fails; A3: the same early stop 100 % and 90 %: 10 points below, fails
+    assert "| median | 0.0055 | 0.011 |" in text and "| 90th percentile | 0.0091 | 0.0192 |" in text
+    assert "A1 (median at most twice torch's): **yes**; A2 (90th percentile at most twice torch's): **no**; " \
+           "A3 (same early stop, within 5 points of torch's share): **no**" in text
+    # B1: gains 11 (torch, 0 -> 11) and 11: yes; B2: cost 40 > 21 + 2 x 1.414: no
+    assert "B1 (both learn: gain 11.00 torch, 11.00 compiled, at least 2 each): **yes**" in text
+    assert "B2 (compiled not worse by more than twice torch's seed std, return and cost): **no**" in text
+    assert "cost +19.00" in text and not holds
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        ubc.report(str(tmp_path / "out"))
+    assert "## task: ppo-lag" in buf.getvalue() and "does not hold" in buf.getvalue()
