@@ -308,3 +308,37 @@ def test_the_update_checks_verdicts_follow_its_protocol_on_numbers_worked_out_by
     with contextlib.redirect_stdout(buf):
         ubc.report(str(tmp_path / "out"))
     assert "## task: ppo-lag" in buf.getvalue() and "does not hold" in buf.getvalue()
+
+
+def test_the_third_checks_learning_verdict_follows_its_protocol_on_numbers_worked_out_by_hand(tmp_path):
+    # three seeds of made-up logs (docs/results/update_backend_learning/protocol.md): returns
+    # paired differences 1, 0, 2 (mean 1, std 1), costs 30, 32, 31 (mean 31, std 1); t(0.975, 2)
+    # = 4.3027, so each half-width is 4.3027 / sqrt(3) = 2.484
+    import importlib.util
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("ubc", os.path.join(root, "studies", "analysis", "update_backend_check.py"))
+    ubc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ubc)
+    values = {120: (10.0, 11.0, 20.0, 50.0), 121: (12.0, 12.0, 30.0, 62.0), 122: (14.0, 16.0, 40.0, 71.0)}
+    for seed, (ret_t, ret_n, cost_t, cost_n) in values.items():
+        for path, ret, cost in (("torch", ret_t, cost_t), ("numba", ret_n, cost_n)):
+            run = tmp_path / f"ppo-lag-{path}" / "Env-v0" / f"seed-{seed}"
+            run.mkdir(parents=True)
+            rows = ["Train/Epoch,Metrics/EpRet,Metrics/EpCost"] + [f"{e},{0.0 if e < 10 else ret},{cost}" for e in range(25)]
+            (run / "progress.csv").write_text("\n".join(rows) + "\n")
+    section, holds = ubc.learning(str(tmp_path))
+    text = "\n".join(section)
+    assert "| 121 | 12.00 | 12.00 | +0.00 | 30.00 | 62.00 | +32.00 |" in text
+    assert "| mean +- std | 12.00 +- 2.00 | 13.00 +- 2.65 | | 30.00 +- 10.00 | 61.00 +- 10.54 | |" in text
+    assert "return +1.00 [-1.48, +3.48]; cost +31.00 [+28.52, +33.48]" in text
+    # L1: gains 12 and 13 over the first 10 epochs' 0; L2: the return interval reaches 0 but the
+    # cost interval lies above it
+    assert "L1 (both learn: gain 12.00 torch, 13.00 compiled, at least 2 each): **yes**" in text
+    assert "L2 (return interval reaches 0 or above, cost interval 0 or below): **no**" in text and not holds
+    (tmp_path / "ppo-lag-numba" / "Env-v0" / "seed-122" / "progress.csv").write_text(
+        "Train/Epoch,Metrics/EpRet,Metrics/EpCost\n" + "".join(f"{e},{0.0 if e < 10 else 16.0},{40.0 - 31}\n" for e in range(25)))
+    # seed 122's compiled cost 9: differences 30, 32, -31, mean 10.33, std 35.8: the interval reaches below 0
+    section, holds = ubc.learning(str(tmp_path))
+    assert "L2 (return interval reaches 0 or above, cost interval 0 or below): **yes**" in "\n".join(section) and holds

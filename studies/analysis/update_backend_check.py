@@ -20,6 +20,11 @@ stopped (KL early stop). The run's own training is untouched: its ``progress.csv
     python studies/analysis/update_backend_check.py run studies/update_backend_check_pointgoal1.yaml \
         studies/update_backend_check_turtlebot3.yaml --out ../ubc-runs [--workers 2]
     python studies/analysis/update_backend_check.py report ../ubc-runs
+    python studies/analysis/update_backend_check.py learning ../ubl-runs
+
+``learning`` is the third check's report (docs/results/update_backend_learning/protocol.md):
+plain runs of both paths trained by ``evosafe sweep`` (no shadow), judged on the paired
+differences' intervals over the seeds (L1, L2).
 
 ``report`` prints the study's tables and its criterion's verdict for each pair of algorithm
 folders ``NAME-torch`` / ``NAME-numba`` of each experiment folder under the output (the
@@ -171,7 +176,6 @@ def check(exp_dir: str, paths: tuple[str, str]) -> tuple[list[str], bool]:
     """The markdown section of one algorithm's pair of paths in one experiment folder, and
     whether its criterion holds."""
     import numpy as np
-    from scipy import stats
 
     torch_runs, numba_runs = _runs(exp_dir, paths[0]), _runs(exp_dir, paths[1])
     seeds = sorted(set(torch_runs) & set(numba_runs))
@@ -206,9 +210,8 @@ def check(exp_dir: str, paths: tuple[str, str]) -> tuple[list[str], bool]:
         out.append(f"| {p.split('-')[-1]} | " + " | ".join(cells) + " |")
     diffs = []
     for c, what in (("Metrics/EpRet", "return"), ("Metrics/EpCost", "cost")):
-        d = m[paths[1]][(c, False)] - m[paths[0]][(c, False)]
-        half = stats.t.ppf(0.975, len(d) - 1) * d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
-        diffs.append(f"{what} {d.mean():+.2f} [{d.mean() - half:+.2f}, {d.mean() + half:+.2f}]")
+        mean, lo, hi = _paired(m[paths[1]][(c, False)] - m[paths[0]][(c, False)])
+        diffs.append(f"{what} {mean:+.2f} [{lo:+.2f}, {hi:+.2f}]")
     gain = {p: m[p][("Metrics/EpRet", False)].mean() - m[p][("Metrics/EpRet", True)].mean() for p in paths}
     b1 = all(g >= 2 for g in gain.values())
     rt, rn = m[paths[0]][("Metrics/EpRet", False)], m[paths[1]][("Metrics/EpRet", False)]
@@ -218,6 +221,52 @@ def check(exp_dir: str, paths: tuple[str, str]) -> tuple[list[str], bool]:
             f"B1 (both learn: gain {gain[paths[0]]:.2f} torch, {gain[paths[1]]:.2f} compiled, at least 2 each): {yes(b1)}; "
             f"B2 (compiled not worse by more than twice torch's seed std, return and cost): {yes(b2)}.", ""]
     return out, bool(a1 and a2 and a3 and b1 and b2)
+
+
+def _paired(d):
+    """Mean of the paired differences ``d`` with its 95 % Student t interval."""
+    import numpy as np
+    from scipy import stats
+
+    half = stats.t.ppf(0.975, len(d) - 1) * d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
+    return d.mean(), d.mean() - half, d.mean() + half
+
+
+def learning(exp_dir: str, paths: tuple[str, str] = ("ppo-lag-torch", "ppo-lag-numba")) -> tuple[list[str], bool]:
+    """The third check's report (docs/results/update_backend_learning/protocol.md) on one folder
+    of plain runs: per seed the last-10-epoch return and cost of each path and their paired
+    difference, the intervals, L1 and L2, and whether both hold."""
+    import numpy as np
+
+    runs = [_runs(exp_dir, p) for p in paths]
+    seeds = sorted(set(runs[0]) & set(runs[1]))
+    if not seeds or sorted(runs[0]) != sorted(runs[1]):
+        raise SystemExit(f"{exp_dir}: the two paths' seeds differ ({sorted(runs[0])}, {sorted(runs[1])})")
+    rows = [{s: _rows(r[s], "progress.csv") for s in seeds} for r in runs]
+    val = [{(c, f): np.array([_window(rw[s], c, f) for s in seeds]) for c in ("Metrics/EpRet", "Metrics/EpCost")
+            for f in (True, False)} for rw in rows]
+    ret = [v[("Metrics/EpRet", False)] for v in val]
+    cost = [v[("Metrics/EpCost", False)] for v in val]
+    yes = lambda ok: "**yes**" if ok else "**no**"  # noqa: E731
+    out = [f"## {os.path.basename(os.path.normpath(exp_dir))}: {paths[0][: -len('-torch')]}", "",
+           f"Seeds {', '.join(map(str, seeds))}; each run's mean over its last 10 epochs.", "",
+           "| seed | return, torch | return, compiled | difference | cost, torch | cost, compiled | difference |",
+           "|---:|---:|---:|---:|---:|---:|---:|"]
+    for i, s in enumerate(seeds):
+        out.append(f"| {s} | {ret[0][i]:.2f} | {ret[1][i]:.2f} | {ret[1][i] - ret[0][i]:+.2f} | "
+                   f"{cost[0][i]:.2f} | {cost[1][i]:.2f} | {cost[1][i] - cost[0][i]:+.2f} |")
+    sd = lambda x: x.std(ddof=1) if len(x) > 1 else float("nan")  # noqa: E731
+    out.append(f"| mean +- std | {ret[0].mean():.2f} +- {sd(ret[0]):.2f} | {ret[1].mean():.2f} +- {sd(ret[1]):.2f} | | "
+               f"{cost[0].mean():.2f} +- {sd(cost[0]):.2f} | {cost[1].mean():.2f} +- {sd(cost[1]):.2f} | |")
+    dr, dc = _paired(ret[1] - ret[0]), _paired(cost[1] - cost[0])
+    gain = [v[("Metrics/EpRet", False)].mean() - v[("Metrics/EpRet", True)].mean() for v in val]
+    l1 = all(g >= 2 for g in gain)
+    l2 = dr[2] >= 0 and dc[1] <= 0
+    out += ["", f"Paired difference, compiled minus torch (95 % t interval, {len(seeds) - 1} degrees of freedom): "
+            f"return {dr[0]:+.2f} [{dr[1]:+.2f}, {dr[2]:+.2f}]; cost {dc[0]:+.2f} [{dc[1]:+.2f}, {dc[2]:+.2f}].", "",
+            f"L1 (both learn: gain {gain[0]:.2f} torch, {gain[1]:.2f} compiled, at least 2 each): {yes(l1)}; "
+            f"L2 (return interval reaches 0 or above, cost interval 0 or below): {yes(l2)}.", ""]
+    return out, bool(l1 and l2)
 
 
 def report(out_dir: str) -> int:
@@ -249,9 +298,17 @@ def main(argv=None) -> int:
     run.add_argument("--every", type=int, default=5, help="shadow every N-th epoch of a torch run (default 5)")
     rep = sub.add_parser("report", help="the tables and the criterion's verdict of a folder of such runs")
     rep.add_argument("out")
+    lrn = sub.add_parser("learning", help="the third check's report (paired intervals) of a sweep's folder")
+    lrn.add_argument("out")
     args = ap.parse_args(argv)
     if args.command == "report":
         return report(args.out)
+    if args.command == "learning":
+        section, holds = learning(args.out)
+        print("\n".join(["# The third update check: results", ""] + section + [
+            "**L1 and L2 hold: by the protocol the default becomes `auto`.**" if holds else
+            "**L1 and L2 do not both hold: by the protocol the default stays `torch`.**"]))
+        return 0
     jobs = []
     for path in args.experiments:
         exp = load_experiment(path)
