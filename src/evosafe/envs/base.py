@@ -28,6 +28,7 @@ before they reach the simulator (the learner keeps the raw sample).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from gymnasium import spaces
 
@@ -133,16 +134,32 @@ class VecEnv:
 
     # -- shared machinery ---------------------------------------------------------------------
     def check_actions(self, actions) -> np.ndarray:
-        """Return the actions as a float64 array clipped to the bounds, or raise naming the fault."""
+        """Return the actions as a float64 array clipped to the bounds, or raise naming the fault.
+
+        A float array of the right shape (what the rollout passes, every step) is checked and
+        clipped in one compiled call (:func:`_clip_finite`: the same float64 values as the NumPy
+        expression below, which every other input takes)."""
+        space = self.single_action_space
+        want = (self.num_envs,) + space.shape
+        bounds = self.__dict__.get("_evosafe_bounds")
+        if bounds is None or bounds[0] is not space:  # the bounds as float64 rows, once per space
+            bounds = self.__dict__["_evosafe_bounds"] = (
+                space, np.ascontiguousarray(np.broadcast_to(space.low, space.shape), np.float64).reshape(-1),
+                np.ascontiguousarray(np.broadcast_to(space.high, space.shape), np.float64).reshape(-1))
+        if (type(actions) is np.ndarray and actions.shape == want and actions.dtype in _FLOATS
+                and len(want) == 2 and actions.flags.c_contiguous):
+            out = np.empty(want)
+            if _clip_finite(actions, bounds[1], bounds[2], out):
+                return out
+            raise EvosafeError(f"{self.env_id}: actions contain NaN or infinite values")
         a = np.asarray(actions, dtype=np.float64)
-        want = (self.num_envs,) + self.single_action_space.shape
         if a.shape != want:
             raise EvosafeError(
                 f"{self.env_id}: actions must have shape {want} (num_envs, action_dim), got {a.shape}"
             )
         if not np.isfinite(a).all():
             raise EvosafeError(f"{self.env_id}: actions contain NaN or infinite values")
-        return np.minimum(np.maximum(a, self.single_action_space.low), self.single_action_space.high)
+        return np.minimum(np.maximum(a, space.low), space.high)
 
     def expand_seed(self, seed) -> list[int]:
         """An int ``s`` (sub-environment i gets ``s + i``) or one int per sub-environment, as a list."""
@@ -165,6 +182,12 @@ class VecEnv:
         return out
 
     def _tally_one(self, reward, cost, done) -> dict:
+        if (type(reward) is np.ndarray and type(cost) is np.ndarray and type(done) is np.ndarray
+                and reward.dtype in _FLOATS and cost.dtype in _FLOATS and done.dtype == np.bool_
+                and reward.shape == cost.shape == done.shape == self._ep_ret.shape):
+            # the same sums, copies and clears as below, in one compiled call
+            ret, cst, length = _tally_kernel(self._ep_ret, self._ep_cost, self._ep_len, reward, cost, done)
+            return {"episode_return": ret, "episode_cost": cst, "episode_length": length}
         self._ep_ret += reward
         self._ep_cost += cost
         self._ep_len += 1
@@ -197,3 +220,44 @@ class VecEnv:
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.env_id} num_envs={self.num_envs}>"
+
+
+_FLOATS = (np.dtype(np.float64), np.dtype(np.float32))
+
+
+@numba.njit(cache=True, fastmath=False)
+def _clip_finite(a, low, high, out) -> bool:
+    """``out = min(max(float64(a), low), high)`` row by row; False (``out`` undefined) if ``a``
+    holds a NaN or an infinity. Widening float32 to float64 is exact and a maximum or minimum of
+    finite numbers rounds nothing, so ``out`` is NumPy's ``minimum(maximum(a, low), high)``, signed
+    zeros included (tested against it)."""
+    n, m = a.shape
+    for i in range(n):
+        for j in range(m):
+            x = np.float64(a[i, j])
+            if not np.isfinite(x):
+                return False
+            # on a tie (only +0 against -0 can tell) the bound, as NumPy's maximum and minimum
+            # give on x86 (the second operand, as its MAXPD/MINPD)
+            x = x if x > low[j] else low[j]
+            out[i, j] = x if x < high[j] else high[j]
+    return True
+
+
+@numba.njit(cache=True, fastmath=False)
+def _tally_kernel(ep_ret, ep_cost, ep_len, reward, cost, done):
+    """:meth:`VecEnv._tally_one` compiled: add the step to the running totals; return the totals
+    of the episodes that ended (0 elsewhere) and clear them. float64 sums as NumPy's in-place
+    ``+=`` (a float32 value widened first, exactly)."""
+    n = ep_ret.shape[0]
+    ret, cst, length = np.zeros(n), np.zeros(n), np.zeros(n, dtype=ep_len.dtype)
+    for i in range(n):
+        ep_ret[i] += np.float64(reward[i])
+        ep_cost[i] += np.float64(cost[i])
+        ep_len[i] += 1
+        if done[i]:
+            ret[i], cst[i], length[i] = ep_ret[i], ep_cost[i], ep_len[i]
+            ep_ret[i] = 0.0
+            ep_cost[i] = 0.0
+            ep_len[i] = 0
+    return ret, cst, length
