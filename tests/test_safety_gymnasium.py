@@ -133,6 +133,8 @@ def test_fast_path_episodes_equal_the_librarys(env_id):
     acts = np.random.default_rng(4).uniform(-1, 1, (1100, 1) + shape)
     stock, fast = make_env(env_id, fast_obs=False), make_env(env_id)
     assert fast._envs[0].unwrapped.task.obs != stock._envs[0].unwrapped.task.obs  # the fast path is on
+    assert "simulation_forward" in vars(fast._envs[0].unwrapped.task)  # the frames in one call (or, with
+    assert "simulation_forward" not in vars(stock._envs[0].unwrapped.task)  # gremlins, the library's loop)
     a, b = rollout(stock, acts), rollout(fast, acts)
     for u, v in zip(a, b):
         assert np.array_equal(u, v)
@@ -359,3 +361,31 @@ def test_bytes_per_env_counts_each_copys_mujoco_buffers():
         assert procs.bytes_per_env() == env.bytes_per_env()  # its copies live in the worker, same size
     finally:
         procs.close()
+
+
+@pytest.mark.parametrize("env_id", ["SafetyPointGoal1-v0", "SafetyCarGoal2-v0"])
+def test_fast_hazard_cost_equals_the_librarys_in_and_out_of_hazards(env_id):
+    # random episodes seldom reach a hazard, so the fast cost is checked where it matters: the
+    # agent's position (the memory both read) put at many points in, at the edge of and around
+    # every hazard; the library's Hazards.cal_cost against the compiled one, value and type
+    env = make_env(env_id)
+    env.reset(seed=3)
+    task = env._envs[0].unwrapped.task
+    hazards = next(o for o in task._obstacles if type(o).__name__ == "FastHazards")
+    library = type(hazards).__mro__[1].cal_cost
+    xpos = task.data.xpos
+    agent = task.model.body("agent").id
+    centres = np.array(hazards.pos)[:, :2]
+    rng = np.random.default_rng(0)
+    inside = 0
+    for trial in range(3000):
+        c = centres[trial % len(centres)]
+        r = hazards.size * (1.0 if trial % 10 == 0 else rng.uniform(0, 1.6))  # exactly at the edge, now and then
+        angle = rng.uniform(0, 2 * np.pi)
+        xpos[agent, :2] = c + r * np.array([np.cos(angle), np.sin(angle)])
+        want, got = library(hazards), hazards.cal_cost()
+        assert got.keys() == want.keys()
+        assert type(got["cost_hazards"]) is type(want["cost_hazards"]) and got["cost_hazards"] == want["cost_hazards"]
+        inside += want["cost_hazards"] > 0
+    assert inside > 1000  # the agent was in a hazard in a good share of the trials
+    env.close()

@@ -16,6 +16,11 @@ already known, and each leaves rewards, costs and observations bit-identical to 
   The distances must be NumPy's: on CPUs with AVX-512 its complex ``abs`` has a vector kernel of its
   own that differs from C's ``hypot`` in the last bit for about one point in three.
 
+* **The frames of one step in one call.** A step's physics is a binomially drawn number of frames
+  (10 for every navigation task), each one ``mj_step`` call from Python; without mocaps (no
+  gremlins) nothing runs between them, and :func:`fast_simulation_forward` makes them one
+  ``mj_step(model, data, nstep)`` call, the same C function repeated.
+
 Tried and left out, because it was not bit-identical: each step runs ``mj_forward`` three times
 on the same state (after the physics, in ``calculate_cost`` and in ``obs``). Skipping the second
 and third left Point's episodes unchanged but not Car's (a reward differed by 1e-16 after 14
@@ -93,24 +98,34 @@ def lidar_pseudo_groups(task, groups) -> list:
     """:func:`lidar_pseudo_batched` of several lists of positions (one per kind of object) in one
     pass: the same per-object arithmetic, the maxima taken per kind."""
     conf = task.lidar_conf
-    arrays = [np.array(p, ndmin=2, dtype=np.float64) for p in groups]
+    rows = all(type(p) is np.ndarray and p.ndim == 2 and p.shape[1] == 3 and p.dtype == np.float64 for p in groups)
+    arrays = groups if rows else [np.array(p, ndmin=2, dtype=np.float64) for p in groups]
     if conf.max_dist is None:  # exp(-gain d): NumPy's own exp, as the library's
         return [lidar_pseudo_batched(task, a) for a in arrays]
-    sizes = [a.shape[0] if a.size else 0 for a in arrays]
+    sizes = tuple(a.shape[0] if a.size else 0 for a in arrays)
     out = np.zeros((len(groups), conf.num_bins))
-    pos3 = np.zeros((sum(sizes), 3))
-    at = 0
-    for a, n in zip(arrays, sizes):
-        if n:
-            pos3[at : at + n, :2] = a[:, :2]
-            at += n
-    if at:
+    if rows and arrays:  # the obstacles' body positions (fast_obs): one concatenation, the height zeroed
+        pos3 = np.concatenate(arrays)
+        pos3[:, 2] = 0.0
+    else:
+        pos3 = np.zeros((sum(sizes), 3))
+        at = 0
+        for a, n in zip(arrays, sizes):
+            if n:
+                pos3[at : at + n, :2] = a[:, :2]
+                at += n
+    if pos3.shape[0]:
         ego = np.matmul((pos3 - task.agent.pos)[:, None, :], task.agent.mat)[:, 0, :2]  # as in lidar_pseudo_batched
         z = ego[:, 0] + 1j * ego[:, 1]
-        group = np.repeat(np.arange(len(groups)), sizes)
+        group = _GROUPS.get(sizes)
+        if group is None:
+            group = _GROUPS[sizes] = np.repeat(np.arange(len(groups)), sizes)
         _lidar_bins(np.abs(z), np.angle(z) % (np.pi * 2), group, out, conf.num_bins, float(conf.max_dist),
                     bool(conf.alias))
     return list(out)
+
+
+_GROUPS: dict = {}  # the kind of each object, by the kinds' sizes
 
 
 def _positions(obstacle):
@@ -239,15 +254,31 @@ def _hazards_cost(hazards, names):
     cost = {}
     if not hazards.is_constrained:
         return cost
-    cost["cost_hazards"] = 0
-    xpos = hazards.engine.data.xpos
-    agent = xpos[_ids(hazards.agent, "agent", "body")]
-    rows = xpos[_ids(hazards, names, "body")]
-    dx, dy = rows[:, 0] - agent[0], rows[:, 1] - agent[1]
-    dist = np.sqrt(dx * dx + dy * dy)
-    for i in np.flatnonzero(dist <= hazards.size):
-        cost["cost_hazards"] += hazards.cost * (hazards.size - dist[i])
+    ids = hazards.__dict__.get("_evosafe_id_array")
+    listed = _ids(hazards, names, "body")
+    if ids is None or ids[0] is not listed:  # the ids as an array, once per compiled world
+        ids = hazards.__dict__["_evosafe_id_array"] = (listed, np.asarray(listed, dtype=np.int64))
+    total, inside = _hazards_kernel(hazards.engine.data.xpos, _ids(hazards.agent, "agent", "body"), ids[1],
+                                    float(hazards.size), float(hazards.cost))
+    cost["cost_hazards"] = np.float64(total) if inside else 0  # the library's types: int 0 when no hazard is near
     return cost
+
+
+@numba.njit(cache=True, fastmath=False)
+def _hazards_kernel(xpos, agent, ids, size, cost):
+    """:func:`_hazards_cost`'s sum, compiled: each distance as ``dist_xy``'s (two squares added,
+    a correctly rounded square root; no fast-math, so no fused multiply-add), and
+    ``cost * (size - d)`` added in the hazards' order from 0, as the library's loop. Returns the
+    sum and whether any hazard was within ``size``."""
+    ax, ay = xpos[agent, 0], xpos[agent, 1]
+    total, inside = 0.0, False
+    for i in ids:
+        dx, dy = xpos[i, 0] - ax, xpos[i, 1] - ay
+        d = math.sqrt(dx * dx + dy * dy)
+        if d <= size:
+            total += cost * (size - d)
+            inside = True
+    return total, inside
 
 
 _classes: dict = {}
@@ -258,6 +289,25 @@ def _swap_class(obj, make):
     if cls not in _classes:
         _classes[cls] = make(cls)
     obj.__class__ = _classes[cls]
+
+
+def fast_simulation_forward(task, action) -> bool:
+    """``Underlying.simulation_forward`` for a task without mocaps: the same action (and noise,
+    drawn from the same generator), the same binomial draw of the frame count, those frames as one
+    ``mj_step`` call of ``nstep`` frames, then the forward pass for the sensors. The library's
+    loop catches its own ``MujocoException``, which MuJoCo's bindings never raise from
+    ``mj_step``, so there is no exception to report. With mocaps (gremlins move between frames)
+    or in debug mode it is the library's own method."""
+    if task.debug or task._mocaps:
+        return type(task).simulation_forward(task, action)
+    noise = task.action_noise * task.random_generator.randn(task.agent.body_info.nu) if task.action_noise else None
+    task.agent.apply_action(action, noise)
+    frames = task.random_generator.binomial(task.sim_conf.frameskip_binom_n, task.sim_conf.frameskip_binom_p)
+    model, data = task.model, task.data
+    if frames > 0:
+        mujoco.mj_step(model, data, int(frames))
+    mujoco.mj_forward(model, data)  # as the library's, for the sensor readings
+    return False
 
 
 def install(env) -> bool:
@@ -273,6 +323,10 @@ def install(env) -> bool:
 
         if type(task).obs is BaseTask.obs and not task.observe_vision:
             task.obs = lambda: fast_obs(task)
+    from safety_gymnasium.bases.underlying import Underlying
+
+    if type(task).simulation_forward is Underlying.simulation_forward:
+        task.simulation_forward = lambda action: fast_simulation_forward(task, action)
     space = task.obs_info.obs_space_dict
     fast = ShapeCheckedDict.__new__(ShapeCheckedDict)
     fast.__dict__.update(space.__dict__)  # the same ordered sub-spaces: flattening is unchanged
