@@ -97,6 +97,7 @@ nav:
           - The compiled update against float64: results/update_backend_check/README.md
           - The compiled update against float64, protocol: results/update_backend_check/protocol.md
           - The compiled update against float64, tables: results/update_backend_check/results.md
+          - The compiled update's learning over ten seeds: results/update_backend_learning/README.md
           - The compiled update's learning over ten seeds, protocol: results/update_backend_learning/protocol.md
   - Reliability: reliability.md
   - Benchmarks: benchmarks.md
