@@ -342,3 +342,99 @@ def test_the_third_checks_learning_verdict_follows_its_protocol_on_numbers_worke
     # seed 122's compiled cost 9: differences 30, 32, -31, mean 10.33, std 35.8: the interval reaches below 0
     section, holds = ubc.learning(str(tmp_path))
     assert "L2 (return interval reaches 0 or above, cost interval 0 or below): **yes**" in "\n".join(section) and holds
+
+
+def _float64_actor(agent, x):
+    """An independent reference of ``f_theta``: the torch weights in float64, layer by layer."""
+    h = np.asarray(x, np.float64)
+    layers = [m for m in agent.actor if isinstance(m, torch.nn.Linear)]
+    relu = any(isinstance(m, torch.nn.ReLU) for m in agent.actor)
+    for k, m in enumerate(layers):
+        h = h @ m.weight.detach().double().numpy().T + m.bias.detach().double().numpy()
+        if k < len(layers) - 1:
+            h = np.maximum(h, 0.0) if relu else np.tanh(h)
+    return h
+
+
+@pytest.mark.parametrize("opts", [{}, {"activation": "relu", "hidden_sizes": [16, 8, 4]}, {"obs_normalize": False},
+                                  {"obs_clip": 0.5}])
+def test_the_compiled_policy_step_is_the_numpy_rollouts_step(opts):
+    # the rollout's one-call policy (update_backend numba, one env) against the NumPy steps it
+    # replaces: the normaliser bit for bit, the same draws, the mean action a float64 reference's
+    cfg = make_config({"update_backend": "numba", **opts})
+    a = Agent(9, 3, cfg)
+    g = torch.Generator().manual_seed(6)
+    with torch.no_grad():
+        a.actor[-1].weight.normal_(0, 0.5, generator=g)  # actions well away from zero
+        for m in a.actor:
+            if isinstance(m, torch.nn.Linear):
+                m.bias.uniform_(-0.5, 0.5, generator=g)  # zero at initialisation
+        a.log_std.uniform_(-1, 0, generator=g)
+    b = copy.deepcopy(a)
+    f, std = a.numpy_actor(), a.log_std.detach().exp().numpy()
+    step = b.compiled_actor_step()
+    ra, rb, gen = np.random.default_rng(4), np.random.default_rng(4), np.random.default_rng(5)
+    for t in range(200):
+        obs = (gen.normal(size=(1, 9)) * gen.uniform(0.1, 20, 9) + 2.0).astype(np.float32)
+        x = a.obs_norm.update_normalize(obs)
+        eps = ra.standard_normal((1, 3))
+        want = (f(x) + std * eps).astype(np.float32)
+        got_x, got = step(obs, rb.standard_normal((1, 3)))
+        assert got_x.dtype == got.dtype == np.float32 and got.shape == (1, 3)
+        assert np.array_equal(got_x, x), t
+        for name in ("mean", "var", "count"):
+            assert torch.equal(getattr(a.obs_norm, name), getattr(b.obs_norm, name)), (t, name)
+        ref = _float64_actor(a, x) + std.astype(np.float64) * eps
+        # float32 sums of products of inputs up to about 20 (unnormalised): some 1e-5 of rounding
+        np.testing.assert_allclose(got, ref, rtol=1e-5, atol=2e-5)
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=2e-5)
+    assert ra.bit_generator.state == rb.bit_generator.state  # the same draws, no more
+
+
+class _ReplayEnv:
+    """Observations from a fixed list whatever the actions (so both rollouts see the same ones);
+    the reward is the action's first component, the episode never ends."""
+
+    def __init__(self, observations):
+        self.observations, self.t = observations, 0
+
+    def step(self, action):
+        self.t += 1
+        z = np.zeros(1)
+        return self.observations[self.t], action[:, 0].astype(np.float64), z, z > 0, z > 0, {}
+
+
+def test_the_compiled_rollout_collects_the_numpy_rollouts_steps(tmp_path, monkeypatch):
+    # collect(compiled=True) with one env: the buffer as the NumPy rollout fills it, the actions
+    # to float32 rounding; a run on the compiled path takes it, one on the torch path never
+    import evosafe
+    from evosafe.rollout import EpisodeLog, RolloutBuffer, collect
+
+    gen = np.random.default_rng(2)
+    observations = [(gen.normal(size=(1, 6)) * 5 + 1).astype(np.float32) for _ in range(301)]
+    bufs, rngs = [], []
+    for compiled in (False, True):
+        agent = Agent(6, 2, make_config({"update_backend": "numba"}))
+        g = torch.Generator().manual_seed(1)
+        with torch.no_grad():
+            agent.actor[-1].weight.normal_(0, 0.5, generator=g)
+            agent.actor[0].bias.uniform_(-0.5, 0.5, generator=g)
+        buf, rng = RolloutBuffer(300, 1, 6, 2), np.random.default_rng(7)
+        collect(_ReplayEnv(observations), agent, buf, observations[0], EpisodeLog(10), rng, compiled=compiled)
+        bufs.append(buf), rngs.append(rng)
+    a, b = bufs
+    assert np.abs(a.actions).max() > 1.0  # the policy's mean, not only the noise
+    assert np.array_equal(b.obs, a.obs)
+    np.testing.assert_allclose(b.actions, a.actions, rtol=2e-6, atol=2e-6)
+    np.testing.assert_allclose(b.rewards, a.rewards, rtol=1e-5, atol=1e-5)
+    assert rngs[0].bit_generator.state == rngs[1].bit_generator.state
+
+    calls = []
+    real = Agent.compiled_actor_step
+    monkeypatch.setattr(Agent, "compiled_actor_step", lambda self: calls.append(1) or real(self))
+    short = {"env": "TurtleBot3Nav-v0", "steps": 512, "num_envs": 1, "steps_per_epoch": 256, "batch_size": 64,
+             "update_iters": 1, "tensorboard": False}
+    evosafe.train(run_dir=str(tmp_path / "torch"), update_backend="torch", **short)
+    assert calls == []
+    evosafe.train(run_dir=str(tmp_path / "numba"), update_backend="numba", **short)
+    assert len(calls) == 2  # once an epoch

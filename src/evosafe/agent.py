@@ -167,6 +167,35 @@ def _update_normalize_one(x, mean, var, count, enabled, clip, out):
         out[j] = hi if z > hi else z
 
 
+@numba.njit(cache=True)
+def _policy_step_one(x, mean, var, count, enabled, clip, ws, bs, relu, std, eps, xout, aout):
+    """:func:`_update_normalize_one` into ``xout``, then the MLP ``ws, bs`` (weights laid out
+    ``(in, out)``) on it in float32, tanh or ReLU between layers, and ``aout = float32(mean +
+    std * eps)`` (float64 sum, as NumPy's float32 + float32 * float64)."""
+    _update_normalize_one(x, mean, var, count, enabled, clip, xout)
+    n = len(ws)
+    inp = xout
+    for k in range(n):
+        w, b = ws[k], bs[k]
+        m = w.shape[1]
+        out = np.empty(m, np.float32)
+        for j in range(m):
+            out[j] = b[j]
+        for i in range(w.shape[0]):
+            v = inp[i]
+            for j in range(m):
+                out[j] += v * w[i, j]
+        if k < n - 1:
+            for j in range(m):
+                if relu:  # NumPy's maximum(v, 0): NaN stays NaN
+                    out[j] = np.float32(0.0) if out[j] < 0 else out[j]
+                else:
+                    out[j] = np.tanh(out[j])
+        inp = out
+    for j in range(aout.shape[0]):
+        aout[j] = np.float32(np.float64(inp[j]) + np.float64(std[j]) * eps[j])
+
+
 class ReturnScaler(nn.Module):
     """Scales a per-step signal by the running std of its discounted sum (reward scaling);
     ``dims`` > 1: a signal per constraint ``(num_envs, dims)``, each scaled by its own std."""
@@ -318,6 +347,35 @@ class Agent(nn.Module):
     def numpy_actor(self):
         """A snapshot of ``f_theta`` as NumPy arrays, for stepping envs while the weights are fixed."""
         return numpy_mlp(self.actor)
+
+    def compiled_actor_step(self):
+        """The rollout's whole per-step policy for one environment in one compiled call (with
+        several, NumPy's batched products are faster).
+
+        ``step(obs, eps) -> (x, action)``: the normaliser's update and ``x = norm(obs)`` (bit for
+        bit :meth:`ObsNormalizer.update_normalize`), then ``action = f_theta(x) + std * eps``
+        rounded to float32 as the NumPy rollout does, with ``eps`` drawn by the caller (the same
+        draw from the same generator as the NumPy rollout). The products are plain loops in
+        float32, so the mean action can differ from NumPy's BLAS products in the last bits: it is
+        part of the compiled path (``update_backend numba``), never of the torch path. A snapshot
+        of the weights, as :meth:`numpy_actor`."""
+        norm = self.obs_norm
+        layers = [m for m in self.actor if isinstance(m, nn.Linear)]
+        ws = tuple(np.ascontiguousarray(m.weight.detach().numpy().T) for m in layers)
+        bs = tuple(m.bias.detach().numpy().copy() for m in layers)
+        relu = any(isinstance(m, nn.ReLU) for m in self.actor)
+        std = self.log_std.detach().exp().numpy().astype(np.float32)
+        mean, var, count = norm.mean.numpy(), norm.var.numpy(), norm.count.numpy().reshape(1)
+        enabled, clip = bool(norm.enabled), float(norm.clip)
+
+        def step(obs: np.ndarray, eps: np.ndarray):
+            x = np.empty((1, ws[0].shape[0]), np.float32)
+            action = np.empty((1, ws[-1].shape[1]), np.float32)
+            _policy_step_one(np.asarray(obs[0], np.float64), mean, var, count, enabled, clip, ws, bs, relu,
+                             std, eps[0], x[0], action[0])
+            return x, action
+
+        return step
 
     def values(self, obs_n: torch.Tensor):
         """``(V_R(s), V_C(s))``, the reward and the cost critics (``V_C``: ``(B, k)`` with k > 1 constraints)."""

@@ -149,7 +149,8 @@ class PPOOptions:
                                  "buffer); CPO always does the latter", choices=("minibatch", "epoch"))
     update_backend: str = option("torch", "the minibatch steps with torch autograd (torch), compiled with numba (numba: "
                                  "each pass over the epoch in one call; algos/ppo_numba.py; for cpo its critics' "
-                                 "passes, its trust-region step stays torch's), or written out in NumPy (numpy: "
+                                 "passes, its trust-region step stays torch's; with one env the rollout's policy step too, "
+                                 "agent.compiled_actor_step), or written out in NumPy (numpy: "
                                  "algos/ppo_numpy.py; not cpo); the three compute the same update, equal up to "
                                  "float32 rounding. auto: numba where it applies (one cost), torch elsewhere; a run's "
                                  "config.yaml records the one that ran",

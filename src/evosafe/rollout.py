@@ -193,23 +193,29 @@ class EpisodeLog:
 
 
 def collect(env, agent, buf: RolloutBuffer, obs: np.ndarray, episodes: EpisodeLog, rng: np.random.Generator,
-            hooks=()):
+            hooks=(), compiled: bool = False):
     """Run ``buf.T`` batched steps from ``obs``; return the observation to continue from.
 
     Actions are ``f_theta(norm(s)) + std * eps`` with ``eps`` from ``rng`` (a NumPy generator the
     trainer checkpoints). ``hooks`` are called as ``hook(raw_obs, cost)`` after every step with
     the raw observations at which the step's cost was incurred (the evolutionary step's cost
-    buffer listens here).
+    buffer listens here). ``compiled`` (the compiled path, ``update_backend numba``): with one
+    environment the normaliser, the policy and the noise run as one compiled call
+    (:meth:`Agent.compiled_actor_step`, the same draws from ``rng``).
     """
     f = agent.numpy_actor()
     std = agent.log_std.detach().exp().numpy()
     norm = agent.obs_norm
+    step = agent.compiled_actor_step() if compiled and buf.N == 1 else None
     several = agent.num_costs > 1
     buf.truncations = []
     episodes.new_rollout()
     for t in range(buf.T):
-        x = norm.update_normalize(obs)
-        action = (f(x) + std * rng.standard_normal((buf.N, std.shape[0]))).astype(np.float32)
+        if step is not None:
+            x, action = step(obs, rng.standard_normal((1, std.shape[0])))
+        else:
+            x = norm.update_normalize(obs)
+            action = (f(x) + std * rng.standard_normal((buf.N, std.shape[0]))).astype(np.float32)
         next_obs, reward, cost, terminated, truncated, info = env.step(action)
         if not (np.isfinite(next_obs).all() and np.isfinite(reward).all() and np.isfinite(cost).all()):
             raise NonFinite("the environment returned NaN or infinite observations, rewards or costs")

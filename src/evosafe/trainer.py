@@ -217,7 +217,7 @@ class Trainer:
         frac = max(0.0, 1.0 - self.budget_used() / cfg.steps) if cfg.linear_lr_decay else 1.0
         self.algo.set_lr_fraction(frac)
         self.obs = collect(self.env, self.agent, self.buf, self.obs, self.episodes, self.rng,
-                           step_hooks(self.callbacks))
+                           step_hooks(self.callbacks), compiled=cfg.update_backend == "numba")
         t1 = time.perf_counter()
         self.total_steps += cfg.steps_per_epoch
         data = self.buf.finish(cfg)
