@@ -99,6 +99,7 @@ nav:
           - The compiled update against float64, tables: results/update_backend_check/results.md
           - The compiled update's learning over ten seeds: results/update_backend_learning/README.md
           - The compiled update's learning over ten seeds, protocol: results/update_backend_learning/protocol.md
+          - The compiled update's learning over ten seeds, tables: results/update_backend_learning/results.md
   - Reliability: reliability.md
   - Benchmarks: benchmarks.md
   - Design: design.md

@@ -101,6 +101,10 @@ studies:
     tables: [update_backend_check/results.md]
     logs: update_backend_check/runs
     script: [studies/analysis/update_backend_check.py, report, "{results}/update_backend_check/runs"]
+  update_backend_learning:
+    tables: [update_backend_learning/results.md]
+    logs: update_backend_learning/runs
+    script: [studies/analysis/update_backend_check.py, learning, "{results}/update_backend_learning/runs"]
   demo_turtlebot3:
     tables: [demo_turtlebot3/results.md, demo_turtlebot3/results.csv]
     logs: demo_turtlebot3/runs

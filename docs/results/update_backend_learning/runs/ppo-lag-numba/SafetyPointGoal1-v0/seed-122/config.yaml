@@ -92,3 +92,20 @@ provenance:
   torch_threads: 1
   omp_num_threads: null
   started: 2026-12-24T10:15:28+0000
+  resumed:
+  - evosafe: 0.1.0
+    git_revision: 1097855d6e154fb8049fffccaeb7f2a9afbc01bc
+    git_uncommitted_changes: false
+    training_code: 2a0e3fb5091c6eaf
+    python: 3.11.7
+    torch: 2.13.0+cpu
+    numpy: 1.23.5
+    mujoco: 2.3.3
+    safety_gymnasium: 1.0.0
+    gymnasium: 0.28.1
+    numba: 0.68.1
+    cpu: AMD EPYC
+    cpu_count: 2
+    torch_threads: 1
+    omp_num_threads: null
+    started: 2026-12-24T10:38:22+0000
