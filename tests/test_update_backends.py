@@ -186,7 +186,7 @@ def test_a_nan_loss_stops_the_update_before_its_step(backend):
 def test_auto_takes_the_compiled_update_where_it_applies_and_the_run_records_it(tmp_path):
     """update_backend auto: numba with one cost (the PPO family's update, CPO's critics' passes),
     torch for several costs; config.yaml and the checkpoint hold the update that ran, so a resume replays it; the
-    default and an explicit torch stay torch; a run saved before the option trained with torch."""
+    default is auto, an explicit torch stays torch; a run saved before the option trained with torch."""
     import yaml
 
     import evosafe
@@ -202,7 +202,7 @@ def test_auto_takes_the_compiled_update_where_it_applies_and_the_run_records_it(
              "summed": ({"algo": "ppo-lag", "env_options": {"costs": "collision,proximity"}, "combine_costs": True},
                         "numba"),
              "pinned": ({"algo": "ppo", "update_backend": "torch"}, "torch"),
-             "default": ({"algo": "ppo", "update_backend": None}, "torch")}
+             "default": ({"algo": "ppo", "update_backend": None}, "numba")}
     for name, (opts, want) in cases.items():
         run = tmp_path / name
         options = {k: v for k, v in {**short, **opts}.items() if v is not None}  # None: the option left out
@@ -215,7 +215,7 @@ def test_auto_takes_the_compiled_update_where_it_applies_and_the_run_records_it(
     old = yaml.safe_load(open(tmp_path / "pinned" / "config.yaml"))
     old.pop("update_backend"), old.pop("provenance", None)
     assert saved_config(old).update_backend == "torch"  # before the option: torch
-    assert make_config({}).update_backend == "torch"  # the default (docs/results/update_backend_check)
+    assert make_config({}).update_backend == "auto"  # the default (docs/results/update_backend_learning)
 
 
 def ckpt_load(run):

@@ -6,8 +6,8 @@ Two rules, both applied where a configuration is built (:func:`evosafe.config.ma
 * :data:`SAVED_RUN_DEFAULTS`: options added after runs were saved without them. A saved run's
   configuration (its ``config.yaml``, its checkpoint's) that lacks one was trained with the value
   here, the default of its time, not today's default.
-  A run saved without ``update_backend`` trained with torch; ``auto`` never reaches a run's
-  files, which hold the update that ran.
+  A run saved without ``update_backend`` trained with torch; ``auto``, today's default, never
+  reaches a run's files, which hold the update that ran.
 * :func:`legacy_aliases`: CPO's trust region was once read from ``target_kl``; a CPO run that
   gives ``target_kl`` and not ``cpo_trust_region`` (a ``config.yaml`` written before the rename,
   an old command) gets it as its trust region.

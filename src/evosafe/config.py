@@ -147,14 +147,14 @@ class PPOOptions:
     adv_norm_scope: str = option("minibatch", "PPO family: standardise A_R and A_C in each minibatch (minibatch), or "
                                  "standardise A_R and only centre A_C over the whole epoch (epoch: OmniSafe 0.5.0's "
                                  "buffer); CPO always does the latter", choices=("minibatch", "epoch"))
-    update_backend: str = option("torch", "the minibatch steps with torch autograd (torch), compiled with numba (numba: "
+    update_backend: str = option("auto", "the minibatch steps with torch autograd (torch), compiled with numba (numba: "
                                  "each pass over the epoch in one call; algos/ppo_numba.py; for cpo its critics' "
                                  "passes, its trust-region step stays torch's; with one env the rollout's policy step too, "
                                  "agent.compiled_actor_step), or written out in NumPy (numpy: "
                                  "algos/ppo_numpy.py; not cpo); the three compute the same update, equal up to "
-                                 "float32 rounding. auto: numba where it applies (one cost), torch elsewhere; a run's "
+                                 "float32 rounding. auto (the default): numba where it applies (one cost), torch elsewhere; a run's "
                                  "config.yaml records the one that ran",
-                                 choices=("torch", "numba", "numpy", "auto"))
+                                 choices=("auto", "torch", "numba", "numpy"))
 
 
 @dataclass
