@@ -1,7 +1,7 @@
 algo: ppo-lag
 seed: 2
 steps: 1000000
-run_dir: ../demo-runs/ppo-lag/TurtleBot3Nav-v0/seed-2
+run_dir: demo-out/study/ppo-lag/TurtleBot3Nav-v0/seed-2
 checkpoint_every: 10
 log_window: 100
 tensorboard: false
@@ -32,13 +32,15 @@ max_grad_norm: 40.0
 critic_norm_coef: 0.001
 adv_norm: true
 adv_norm_scope: minibatch
-update_backend: torch
+update_backend: numba
 hidden_sizes:
 - 64
 - 64
 activation: tanh
 init_std: 0.5
+cost_critic: shared
 cost_limit: 25.0
+combine_costs: false
 constraint_estimate: rollout
 lagrangian_init: 0.001
 lambda_lr: 0.035
@@ -71,11 +73,13 @@ transfer_tau: 1.0
 eval_stochastic: false
 eval_to_cost_buffer: false
 count_eval_steps: false
+eval_max_steps: 100000
+selection: dominance
 provenance:
   evosafe: 0.1.0
-  git_revision: 4f31d2169f68083c3c8be829897b6dbd28abfc32
+  git_revision: 6c6af078c9dd24a356e176c095fd48893cf96b68
   git_uncommitted_changes: false
-  training_code: 297132b86c65413b
+  training_code: 820a41a695d73437
   python: 3.11.7
   torch: 2.13.0+cpu
   numpy: 1.23.5
@@ -87,4 +91,4 @@ provenance:
   cpu_count: 2
   torch_threads: 1
   omp_num_threads: null
-  started: 2026-12-18T07:01:12+0000
+  started: 2026-12-24T11:53:20+0000
