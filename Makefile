@@ -44,6 +44,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/train_throughput.py
 	$(BIN)/python benchmarks/step_breakdown.py
 	$(BIN)/python benchmarks/evolution_speed.py
+	$(BIN)/python benchmarks/cpo_pace.py
 	$(if $(OMNISAFE_PY),$(BIN)/python benchmarks/omnisafe_side_by_side.py --omnisafe $(OMNISAFE_PY))
 
 clean:
