@@ -389,3 +389,44 @@ def test_fast_hazard_cost_equals_the_librarys_in_and_out_of_hazards(env_id):
         inside += want["cost_hazards"] > 0
     assert inside > 1000  # the agent was in a hazard in a good share of the trials
     env.close()
+
+
+@pytest.mark.parametrize("env_id", ["SafetyPointGoal1-v0", "SafetyCarGoal1-v0", "SafetyDoggoGoal1-v0"])
+def test_fast_apply_action_writes_the_librarys_controls(env_id):
+    # the robot's ctrl from the compiled clip against the library's np.clip: inside, beyond and
+    # exactly at the bounds, float32 and float64 actions, a zero bound met by -0.0 (a tie that only
+    # the sign of zero shows), and the inputs it leaves to the library (NaN, noise)
+    env = make_env(env_id)
+    env.reset(seed=1)
+    agent = env._envs[0].unwrapped.task.agent
+    library = type(agent).__mro__[1].apply_action
+    assert type(agent).apply_action is not library  # the fast path is installed
+    ctrl = agent.engine.data.ctrl
+    rng = np.random.default_rng(0)
+
+    def both(action, noise=None):
+        library(agent, action, noise)
+        want = ctrl.copy()
+        ctrl[:] = 7.0
+        agent.apply_action(action, noise)
+        assert np.array_equal(np.signbit(ctrl), np.signbit(want)), action
+        np.testing.assert_array_equal(ctrl, want)
+
+    lo, hi = agent.engine.model.actuator_ctrlrange.T.copy()
+    nu = ctrl.shape[0]
+    for dtype in (np.float64, np.float32):
+        for _ in range(300):
+            both((rng.uniform(-1.5, 1.5, nu) * np.maximum(np.abs(lo), np.abs(hi))).astype(dtype))
+        both(lo.astype(dtype)), both(hi.astype(dtype))
+    saved = agent.engine.model.actuator_ctrlrange.copy()
+    try:
+        agent.engine.model.actuator_ctrlrange[0] = (0.0, 1.0)
+        both(np.r_[-0.0, np.zeros(nu - 1)])  # the bound +0.0, as np.clip gives on the tie
+        agent.engine.model.actuator_ctrlrange[0] = (-1.0, -0.0)
+        both(np.r_[0.0, np.zeros(nu - 1)])
+    finally:
+        agent.engine.model.actuator_ctrlrange[:] = saved
+    nan = np.full(nu, np.nan)
+    both(nan)
+    both(np.full(nu, 0.3), noise=np.array([0.1]))
+    env.close()

@@ -16,6 +16,8 @@ already known, and each leaves rewards, costs and observations bit-identical to 
   The distances must be NumPy's: on CPUs with AVX-512 its complex ``abs`` has a vector kernel of its
   own that differs from C's ``hypot`` in the last bit for about one point in three.
 
+* **The action's clip** into the actuators' control range, one compiled call
+  (:func:`_clip_ctrl`) instead of ``np.clip``'s checks around two element-wise operations.
 * **The frames of one step in one call.** A step's physics is a binomially drawn number of frames
   (10 for every navigation task), each one ``mj_step`` call from Python; without mocaps (no
   gremlins) nothing runs between them, and :func:`fast_simulation_forward` makes them one
@@ -35,6 +37,8 @@ import mujoco
 import numba
 import numpy as np
 from gymnasium import spaces
+
+from .base import _FLOATS
 
 # -- the pseudo-lidar and the observation check ------------------------------------------------
 
@@ -208,6 +212,17 @@ class FastAgent:
         span = _ids(self, ("span", name), "span")
         return self.engine.data.sensordata[span].copy()
 
+    def apply_action(self, action, noise=None):
+        """``BaseAgent.apply_action``: ``ctrl = clip(action, ctrlrange)`` in one compiled call
+        (:func:`_clip_ctrl`); any other input (noise, NaN, other shapes or types) takes the
+        library's method."""
+        ctrl = self.engine.data.ctrl
+        if (noise is None and type(action) is np.ndarray and action.ndim == 1 and action.shape == ctrl.shape
+                and action.dtype in _FLOATS):
+            if _clip_ctrl(action, self.engine.model.actuator_ctrlrange, ctrl):
+                return None
+        return type(self).__mro__[1].apply_action(self, action, noise)
+
     def dist_xy(self, pos):
         """``sqrt(sum(square(pos[:2] - agent[:2])))``: two squares summed in the order NumPy's
         reduction adds them, and a correctly rounded square root, as NumPy's."""
@@ -220,6 +235,22 @@ class FastAgent:
         dx = float(p[0] - a[0])
         dy = float(p[1] - a[1])
         return np.float64(math.sqrt(dx * dx + dy * dy))
+
+
+@numba.njit(cache=True, fastmath=False)
+def _clip_ctrl(action, ctrlrange, ctrl) -> bool:
+    """``ctrl[:] = np.clip(action, ctrlrange[:, 0], ctrlrange[:, 1])`` for a finite ``action``
+    (False, ``ctrl`` then partly written, at a NaN or an infinity: the caller leaves those to the
+    library). The clip widens float32 exactly and rounds nothing; on a tie it takes the bound, as
+    NumPy's clip does (``x > lo ? x : lo``, then ``x < hi ? x : hi``: only +0 against -0 shows it)."""
+    for j in range(action.shape[0]):
+        x = np.float64(action[j])
+        if not np.isfinite(x):
+            return False
+        lo, hi = ctrlrange[j, 0], ctrlrange[j, 1]
+        x = x if x > lo else lo
+        ctrl[j] = x if x < hi else hi
+    return True
 
 
 def _numbered(fmt):
@@ -331,7 +362,7 @@ def install(env) -> bool:
     fast = ShapeCheckedDict.__new__(ShapeCheckedDict)
     fast.__dict__.update(space.__dict__)  # the same ordered sub-spaces: flattening is unchanged
     task.obs_info.obs_space_dict = fast
-    members = {k: v for k, v in vars(FastAgent).items() if k in ("pos", "mat", "get_sensor", "dist_xy")}
+    members = {k: v for k, v in vars(FastAgent).items() if k in ("pos", "mat", "get_sensor", "dist_xy", "apply_action")}
     _swap_class(task.agent, lambda cls: type(f"Fast{cls.__name__}", (cls,), {**members, "__module__": cls.__module__}))
     for obstacle in task._obstacles:
         names = _BODIES.get(type(obstacle).__name__)
