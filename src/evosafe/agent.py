@@ -38,12 +38,11 @@ def mlp(sizes, activation: str, out_gain: float) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-def numpy_mlp(net: nn.Sequential, params: dict | None = None):
-    """``x -> net(x)`` in NumPy for a Linear/activation stack, with the weights laid out once.
-
-    ``params`` (name -> tensor) default to the network's own; stacked on a leading population
-    dimension ``P`` they give one batched product per layer, ``(P, E, in) -> (P, E, out)``.
-    """
+def mlp_layers(net: nn.Sequential, params: dict | None = None):
+    """A Linear/activation stack's weights laid out for NumPy once: ``([(W^T, b), ...], relu)``,
+    ``W^T`` contiguous ``(in, out)`` (``(P, in, out)`` for a population), ``relu`` whether the
+    hidden activation is ReLU (else tanh). ``params`` (name -> tensor) default to the network's
+    own; stacked on a leading population dimension ``P`` the biases get a broadcast axis."""
     params = params or {n: p.detach() for n, p in net.named_parameters()}
     layers = []
     for i, m in enumerate(net):
@@ -51,7 +50,16 @@ def numpy_mlp(net: nn.Sequential, params: dict | None = None):
             w, b = params[f"{i}.weight"].numpy(), params[f"{i}.bias"].numpy()
             layers.append((np.ascontiguousarray(np.swapaxes(w, -1, -2)), b[:, None, :] if b.ndim == 2 else b))
     hidden = [m for m in net if not isinstance(m, nn.Linear)]
-    act = np.tanh if not hidden or isinstance(hidden[0], nn.Tanh) else (lambda v: np.maximum(v, 0.0))
+    return layers, bool(hidden) and not isinstance(hidden[0], nn.Tanh)
+
+
+def numpy_mlp(net: nn.Sequential, params: dict | None = None):
+    """``x -> net(x)`` in NumPy for a Linear/activation stack, with the weights laid out once
+    (:func:`mlp_layers`); stacked ``params`` give one batched product per layer,
+    ``(P, E, in) -> (P, E, out)``.
+    """
+    layers, relu = mlp_layers(net, params)
+    act = (lambda v: np.maximum(v, 0.0)) if relu else np.tanh
 
     def f(x: np.ndarray) -> np.ndarray:
         for k, (wt, b) in enumerate(layers):
@@ -360,10 +368,8 @@ class Agent(nn.Module):
         part of the compiled path (``update_backend numba``), never of the torch path. A snapshot
         of the weights, as :meth:`numpy_actor`."""
         norm = self.obs_norm
-        layers = [m for m in self.actor if isinstance(m, nn.Linear)]
-        ws = tuple(np.ascontiguousarray(m.weight.detach().numpy().T) for m in layers)
-        bs = tuple(m.bias.detach().numpy().copy() for m in layers)
-        relu = any(isinstance(m, nn.ReLU) for m in self.actor)
+        layers, relu = mlp_layers(self.actor)
+        ws, bs = tuple(w for w, _ in layers), tuple(np.ascontiguousarray(b) for _, b in layers)
         std = self.log_std.detach().exp().numpy().astype(np.float32)
         mean, var, count = norm.mean.numpy(), norm.var.numpy(), norm.count.numpy().reshape(1)
         enabled, clip = bool(norm.enabled), float(norm.clip)

@@ -203,10 +203,10 @@ def collect(env, agent, buf: RolloutBuffer, obs: np.ndarray, episodes: EpisodeLo
     environment the normaliser, the policy and the noise run as one compiled call
     (:meth:`Agent.compiled_actor_step`, the same draws from ``rng``).
     """
-    f = agent.numpy_actor()
     std = agent.log_std.detach().exp().numpy()
     norm = agent.obs_norm
     step = agent.compiled_actor_step() if compiled and buf.N == 1 else None
+    f = agent.numpy_actor() if step is None else None
     several = agent.num_costs > 1
     buf.truncations = []
     episodes.new_rollout()

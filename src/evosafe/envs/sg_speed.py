@@ -17,7 +17,8 @@ already known, and each leaves rewards, costs and observations bit-identical to 
   own that differs from C's ``hypot`` in the last bit for about one point in three.
 
 * **The action's clip** into the actuators' control range, one compiled call
-  (:func:`_clip_ctrl`) instead of ``np.clip``'s checks around two element-wise operations.
+  (the adapter's :func:`~evosafe.envs.base._clip_finite`) instead of ``np.clip``'s checks around
+  two element-wise operations.
 * **The frames of one step in one call.** A step's physics is a binomially drawn number of frames
   (10 for every navigation task), each one ``mj_step`` call from Python; without mocaps (no
   gremlins) nothing runs between them, and :func:`fast_simulation_forward` makes them one
@@ -38,7 +39,7 @@ import numba
 import numpy as np
 from gymnasium import spaces
 
-from .base import _FLOATS
+from .base import _FLOATS, _clip_finite
 
 # -- the pseudo-lidar and the observation check ------------------------------------------------
 
@@ -213,13 +214,15 @@ class FastAgent:
         return self.engine.data.sensordata[span].copy()
 
     def apply_action(self, action, noise=None):
-        """``BaseAgent.apply_action``: ``ctrl = clip(action, ctrlrange)`` in one compiled call
-        (:func:`_clip_ctrl`); any other input (noise, NaN, other shapes or types) takes the
+        """``BaseAgent.apply_action``: ``ctrl = clip(action, ctrlrange)`` in one compiled call,
+        the adapter's own clip (:func:`~evosafe.envs.base._clip_finite`: on a tie the bound, as
+        ``np.clip`` takes it too); any other input (noise, NaN, other shapes or types) takes the
         library's method."""
         ctrl = self.engine.data.ctrl
         if (noise is None and type(action) is np.ndarray and action.ndim == 1 and action.shape == ctrl.shape
                 and action.dtype in _FLOATS):
-            if _clip_ctrl(action, self.engine.model.actuator_ctrlrange, ctrl):
+            r = self.engine.model.actuator_ctrlrange  # read each call: the model's own, never stale
+            if _clip_finite(action.reshape(1, -1), r[:, 0], r[:, 1], ctrl.reshape(1, -1)):
                 return None
         return type(self).__mro__[1].apply_action(self, action, noise)
 
@@ -235,22 +238,6 @@ class FastAgent:
         dx = float(p[0] - a[0])
         dy = float(p[1] - a[1])
         return np.float64(math.sqrt(dx * dx + dy * dy))
-
-
-@numba.njit(cache=True, fastmath=False)
-def _clip_ctrl(action, ctrlrange, ctrl) -> bool:
-    """``ctrl[:] = np.clip(action, ctrlrange[:, 0], ctrlrange[:, 1])`` for a finite ``action``
-    (False, ``ctrl`` then partly written, at a NaN or an infinity: the caller leaves those to the
-    library). The clip widens float32 exactly and rounds nothing; on a tie it takes the bound, as
-    NumPy's clip does (``x > lo ? x : lo``, then ``x < hi ? x : hi``: only +0 against -0 shows it)."""
-    for j in range(action.shape[0]):
-        x = np.float64(action[j])
-        if not np.isfinite(x):
-            return False
-        lo, hi = ctrlrange[j, 0], ctrlrange[j, 1]
-        x = x if x > lo else lo
-        ctrl[j] = x if x < hi else hi
-    return True
 
 
 def _numbered(fmt):
