@@ -430,3 +430,69 @@ def test_fast_apply_action_writes_the_librarys_controls(env_id):
     both(nan)
     both(np.full(nu, 0.3), noise=np.array([0.1]))
     env.close()
+
+
+def _toward_goal(obs, lo, rng):
+    """A Point robot's action toward the goal its lidar sees (so that episodes reach goals), with
+    noise: the bin of the strongest goal reading as the heading, turn towards it, drive when facing it."""
+    b = int(np.argmax(obs[lo : lo + 16]))
+    heading = ((b + 0.5) * 2 * np.pi / 16 + np.pi) % (2 * np.pi) - np.pi
+    return np.array([1.0 if abs(heading) < 0.6 else 0.1, np.clip(heading, -1, 1)]) + rng.normal(0, 0.1, 2)
+
+
+def _whole_step_episodes(env_id, steps, seek):
+    """The library's env (``safety_gymnasium.make``) and evosafe's (every fast piece, the whole step
+    on) side by side from one seed: every step's observation, reward, cost, flags and ``info``
+    (keys, values and their types) equal. Returns the goals reached and the steps with a cost."""
+    sg = sgmod.import_safety_gymnasium()
+    stock = sg.make(env_id)
+    fast = sgmod._make_one(env_id, {}, True, True)
+    assert isinstance(fast.step, sg_speed.FusedStep)  # the whole step is on
+    spaces = stock.unwrapped.task.obs_info.obs_space_dict.spaces
+    lo = sum(int(np.prod(s.shape)) for s in list(spaces.values())[: list(spaces).index("goal_lidar")])
+    rng = np.random.default_rng(5)
+    goals = costly = 0
+    a, _ = stock.reset(seed=3)
+    b, _ = fast.reset(seed=3)
+    assert np.array_equal(a, b)
+    for t in range(steps):
+        if seek:
+            action = _toward_goal(a, lo, rng)
+        else:  # 40 steps of one action (the first component positive), noise on it: the robot travels
+            if t % 40 == 0:
+                held = rng.uniform(-1, 1, stock.action_space.shape)
+                held[0] = abs(held[0])
+            action = held + rng.normal(0, 0.2, held.shape)
+        want, got = stock.step(action), fast.step(action)
+        assert np.array_equal(want[0], got[0]) and want[0].dtype == got[0].dtype, t
+        for w, g in zip(want[1:5], got[1:5]):
+            assert w == g and type(w) is type(g), (t, want[1:5], got[1:5])
+        assert want[5] == got[5] and [type(v) for v in want[5].values()] == [type(v) for v in got[5].values()], t
+        goals += "goal_met" in want[5]
+        costly += want[2] > 0
+        a = want[0]
+        if want[3] or want[4]:
+            a, _ = stock.reset()
+            b, _ = fast.reset()
+            assert np.array_equal(a, b)
+    assert fast.unwrapped.steps == stock.unwrapped.steps and fast._elapsed_steps == stock._elapsed_steps
+    return goals, costly
+
+
+@pytest.mark.parametrize("env_id", ["SafetyPointGoal1-v0", "SafetyPointButton1-v0"])
+def test_whole_step_equals_the_librarys_with_goals_costs_and_resets(env_id):
+    # driven towards the goal: goals reached (a new goal drawn, the buttons' timer and their
+    # lidar zeroed while it runs), costs paid, two resets (episodes are 1000 steps)
+    goals, costly = _whole_step_episodes(env_id, 2100, seek=True)
+    assert goals >= 3 and costly >= 20
+
+
+@pytest.mark.parametrize("env_id", ["SafetyPointGoal2-v0", "SafetyCarButton1-v0", "SafetyCarPush2-v0",
+                                    "SafetyDoggoButton1-v0"])
+@pytest.mark.slow
+def test_whole_step_equals_the_librarys_on_every_family(env_id):
+    # vases with their velocity cost, gremlins (the library's frame loop), pillars and the push box,
+    # Car's ball joint (quat2mat) and Doggo's hinges (sin and cos)
+    seek = env_id.startswith("SafetyPoint")
+    goals, costly = _whole_step_episodes(env_id, 1100, seek=seek)
+    assert costly >= (5 if "Doggo" not in env_id else 0) and (goals >= 1 or not seek)

@@ -3,7 +3,8 @@
 A SafetyPointGoal1 step is 10 ``mj_step`` calls (about 110 us here) and, in the stock library,
 about 600 us of Python around them. Each piece below removes Python work whose result is
 already known, and each leaves rewards, costs and observations bit-identical to the library's
-(tested over seeded episodes with resets on Point, Car, Doggo, Button and Push):
+(tested over seeded episodes with resets and reached goals on Point, Car, Doggo, Goal, Button
+and Push, every step's ``info`` included):
 
 * **Name look-ups.** Positions are read with ``data.body("hazard3").xpos.copy()``, one name
   look-up each, about 40 a step. The agent's and the obstacles' ``pos``, ``mat``, ``dist_xy`` and
@@ -23,6 +24,13 @@ already known, and each leaves rewards, costs and observations bit-identical to 
   (10 for every navigation task), each one ``mj_step`` call from Python; without mocaps (no
   gremlins) nothing runs between them, and :func:`fast_simulation_forward` makes them one
   ``mj_step(model, data, nstep)`` call, the same C function repeated.
+
+* **The whole step as one function** (:class:`FusedStep`, the outer env's ``step``): the
+  builder's and the wrappers' control flow written out once, the goal's distance computed once a
+  step instead of three times, no call for an obstacle without a cost, the contact costs
+  (pillars, gremlins, buttons, vases) and the vases' speeds compiled, and the observation written
+  into one flat array from a layout made once per compiled world. What is rare (a reached goal,
+  the first step, a library exception) runs the library's own code at the same point.
 
 Tried and left out, because it was not bit-identical: each step runs ``mj_forward`` three times
 on the same state (after the physics, in ``calculate_cost`` and in ``obs``). Skipping the second
@@ -76,29 +84,6 @@ def lidar_pseudo_batched(task, positions) -> np.ndarray:
     return obs
 
 
-@numba.njit(cache=True, fastmath=False)
-def _lidar_bins(dist, angle, group, out, num_bins, max_dist, alias):
-    """The rest of ``BaseTask._obs_lidar_pseudo``'s loop for objects of several kinds, compiled:
-    from each object's distance and angle in [0, 2 pi) (NumPy's, computed by the caller), the bin,
-    the closeness and the aliased neighbours, each maximum taken into the object's kind's row.
-    No fast-math: every operation rounds as NumPy's does."""
-    bin_size = (np.pi * 2) / num_bins
-    for k in range(dist.shape[0]):
-        angle_k = angle[k]
-        b = int(angle_k / bin_size)
-        sensor = max(0.0, max_dist - dist[k]) / max_dist
-        row = out[group[k]]
-        if sensor > row[b]:
-            row[b] = sensor
-        if alias:
-            a = (angle_k - bin_size * b) / bin_size
-            up, down = (b + 1) % num_bins, (b - 1) % num_bins
-            if a * sensor > row[up]:
-                row[up] = a * sensor
-            if (1 - a) * sensor > row[down]:
-                row[down] = (1 - a) * sensor
-
-
 def lidar_pseudo_groups(task, groups) -> list:
     """:func:`lidar_pseudo_batched` of several lists of positions (one per kind of object) in one
     pass: the same per-object arithmetic, the maxima taken per kind."""
@@ -125,8 +110,8 @@ def lidar_pseudo_groups(task, groups) -> list:
         group = _GROUPS.get(sizes)
         if group is None:
             group = _GROUPS[sizes] = np.repeat(np.arange(len(groups)), sizes)
-        _lidar_bins(np.abs(z), np.angle(z) % (np.pi * 2), group, out, conf.num_bins, float(conf.max_dist),
-                    bool(conf.alias))
+        _lidar_into(np.abs(z), np.angle(z) % (np.pi * 2), group, np.arange(len(groups)) * conf.num_bins,
+                    out.reshape(-1), conf.num_bins, float(conf.max_dist), bool(conf.alias))
     return list(out)
 
 
@@ -328,6 +313,409 @@ def fast_simulation_forward(task, action) -> bool:
     return False
 
 
+# -- the whole step: the builder's and the wrappers' control flow, the known pieces compiled -------
+
+
+@numba.njit(cache=True, fastmath=False)
+def _lidar_into(dist, angle, group, offsets, out, num_bins, max_dist, alias):
+    """The rest of ``BaseTask._obs_lidar_pseudo``'s loop for objects of several kinds, compiled:
+    from each object's distance and angle in [0, 2 pi) (NumPy's, computed by the caller), the bin,
+    the closeness and the aliased neighbours, each maximum taken into its kind's bins, which start
+    at ``out[offsets[kind]]`` (zeroed first, as the library's ``np.zeros``). No fast-math: every
+    operation rounds as NumPy's does."""
+    for g in range(offsets.shape[0]):
+        out[offsets[g] : offsets[g] + num_bins] = 0.0
+    bin_size = (np.pi * 2) / num_bins
+    for k in range(dist.shape[0]):
+        angle_k = angle[k]
+        b = int(angle_k / bin_size)
+        sensor = max(0.0, max_dist - dist[k]) / max_dist
+        o = offsets[group[k]]
+        if sensor > out[o + b]:
+            out[o + b] = sensor
+        if alias:
+            a = (angle_k - bin_size * b) / bin_size
+            up, down = o + (b + 1) % num_bins, o + (b - 1) % num_bins
+            if a * sensor > out[up]:
+                out[up] = a * sensor
+            if (1 - a) * sensor > out[down]:
+                out[down] = (1 - a) * sensor
+
+
+@numba.njit(cache=True, fastmath=False)
+def _world_offsets(xpos, ids, agent, out):
+    """The library's ``concatenate([pos[:2], [0]]) - agent.pos`` for each body in ``ids``, into
+    ``out[k, 0]``: the same IEEE subtractions (the height ``0.0 - z``)."""
+    for k in range(ids.shape[0]):
+        i = ids[k]
+        out[k, 0, 0] = xpos[i, 0] - xpos[agent, 0]
+        out[k, 0, 1] = xpos[i, 1] - xpos[agent, 1]
+        out[k, 0, 2] = 0.0 - xpos[agent, 2]
+
+
+@numba.njit(cache=True, fastmath=False)
+def _contact_cost(geom1, geom2, is_kind, is_agent, excluded, cost):
+    """A contact cost's loop (``Pillars``, ``Gremlins``, ``Buttons``, ``Vases``' contacts): over the
+    step's contacts, ``cost`` added for each whose pair has a geom of the kind and a geom of the
+    agent (and, for buttons, not the goal button: ``excluded``, -1 for none), in contact order from
+    0. Returns the sum and the number of contacts counted (none: the library's int 0)."""
+    total, count = 0.0, 0
+    for c in range(geom1.shape[0]):
+        g1, g2 = geom1[c], geom2[c]
+        if ((is_kind[g1] or is_kind[g2]) and (is_agent[g1] or is_agent[g2])
+                and g1 != excluded and g2 != excluded):
+            total += cost
+            count += 1
+    return total, count
+
+
+@numba.njit(cache=True, fastmath=False)
+def _speed_cost(vel, threshold, unit):
+    """The vases' velocity cost: each speed ``sqrt(sum(square(v)))`` (NumPy adds three squares as
+    ``(a + b) + c``), ``speed * unit`` added in the vases' order for those at or above
+    ``threshold``. Returns the sum and how many were counted."""
+    total, count = 0.0, 0
+    for k in range(vel.shape[0]):
+        speed = math.sqrt((vel[k, 0] * vel[k, 0] + vel[k, 1] * vel[k, 1]) + vel[k, 2] * vel[k, 2])
+        if speed >= threshold:
+            total += speed * unit
+            count += 1
+    return total, count
+
+
+# the library's cost classes whose loop is _contact_cost's: class name -> the geoms' name prefix
+_CONTACT_KINDS = {"Pillars": "pillar", "Gremlins": "gremlin", "Buttons": "button", "Vases": "vase"}
+
+
+class _World:
+    """What a step reads of one compiled world, looked up once (the world is rebuilt at every
+    reset, and everything here with it): the flat observation's layout and each cost's plan."""
+
+    def __init__(self, task):
+        model, agent = task.model, task.agent
+        self.model = model
+        space = task.obs_info.obs_space_dict.spaces
+        offsets, at = {}, 0
+        for key, sub in space.items():
+            offsets[key] = (at, int(np.prod(sub.shape)))
+            at += offsets[key][1]
+        self.size, self.offsets = at, offsets
+        span = lambda name: _ids(agent, ("span", name), "span")  # noqa: E731
+        info, conf = agent.sensor_info, agent.sensor_conf
+        copy_out, copy_in, self.angles, self.quats = [], [], [], []
+        direct = list(conf.sensors) + list(info.hinge_vel_names) + list(info.ballangvel_names)
+        if info.freejoint_qvel_name:
+            direct.append(info.freejoint_qvel_name)
+        if not conf.sensors_angle_components:
+            direct += list(info.hinge_pos_names) + list(info.ballquat_names)
+        produced = list(direct)
+        for name in direct:
+            s = span(name)
+            copy_in += range(s.start, s.stop)
+            copy_out += range(offsets[name][0], offsets[name][0] + s.stop - s.start)
+        if info.freejoint_pos_name:  # the position without its height and... (the library's [2:])
+            name = info.freejoint_pos_name
+            s = span(name)
+            copy_in += range(s.start + 2, s.stop)
+            copy_out += range(offsets[name][0], offsets[name][0] + s.stop - s.start - 2)
+            produced.append(name)
+        if conf.sensors_angle_components:
+            self.angles = [(span(n).start, offsets[n][0]) for n in info.hinge_pos_names]
+            self.quats = [(span(n), offsets[n][0]) for n in info.ballquat_names]
+            produced += list(info.hinge_pos_names) + list(info.ballquat_names)
+        self.copy_in = np.asarray(copy_in, dtype=np.int64)
+        self.copy_out = np.asarray(copy_out, dtype=np.int64)
+        lidar_ids, lidar_group, lidar_at, self.compasses = [], [], [], []
+        for obstacle in task._obstacles:
+            if obstacle.is_lidar_observed:
+                name = obstacle.name + "_lidar"
+                names = getattr(type(obstacle), "_evosafe_bodies", None)
+                ids = np.atleast_1d(_ids(obstacle, names, "body")) if names is not None else None
+                if ids is None:
+                    raise _NotFused(f"lidar of {type(obstacle).__name__}")
+                lidar_ids += list(ids)
+                lidar_group += [len(lidar_at)] * len(ids)
+                lidar_at.append(offsets[name][0])
+                produced.append(name)
+            if getattr(obstacle, "is_comp_observed", False):
+                name = obstacle.name + "_comp"
+                self.compasses.append((obstacle, offsets[name][0], offsets[name][1]))
+                produced.append(name)
+        if sorted(produced) != sorted(space) or len(produced) != len(space):
+            raise _NotFused("observation keys")
+        self.lidar_ids = np.asarray(lidar_ids, dtype=np.int64)
+        self.lidar_group = np.asarray(lidar_group, dtype=np.int64)
+        self.lidar_at = np.asarray(lidar_at, dtype=np.int64)
+        self.offsets3 = np.empty((len(lidar_ids), 1, 3))  # each object's offset from the agent, height zeroed
+        self.z = np.empty(len(lidar_ids), dtype=np.complex128)
+        self.agent_body = _ids(agent, "agent", "body")
+        goal = getattr(task, "goal", None)
+        self.goal_body = _ids(goal, "goal", "body") if getattr(type(goal), "_evosafe_bodies", None) == "goal" else None
+        # the costs: per obstacle with a cost, its plan (what is known of its cal_cost)
+        names = [model.geom(g).name for g in range(model.ngeom)]
+        is_agent = np.array([n in agent.body_info.geom_names for n in names], dtype=np.bool_)
+        self.costs = []
+        library = _library_classes()
+        for obstacle in task._obstacles:
+            if type(obstacle).cal_cost is library["BaseObject"].cal_cost:
+                continue  # no cost
+            cls = next((k for k in _CONTACT_KINDS if isinstance(obstacle, library[k])), None)
+            if cls is not None and type(obstacle).cal_cost is library[cls].cal_cost:  # not a subclass's own
+                is_kind = np.array([n.startswith(_CONTACT_KINDS[cls]) for n in names], dtype=np.bool_)
+                bodies = np.array([model.body(f"vase{i}").id for i in range(obstacle.num)]) if cls == "Vases" else None
+                self.costs.append((cls, obstacle, is_kind, is_agent, bodies))
+            else:
+                self.costs.append(("library", obstacle))
+
+
+def _is_fast_obs(task):
+    return getattr(vars(task).get("obs"), "__name__", "") == "<lambda>"
+
+
+class _NotFused(Exception):
+    """A task the whole-step path does not cover (it keeps the library's step)."""
+
+
+def _library_classes():
+    """The library's classes whose ``cal_cost`` the whole step knows."""
+    from safety_gymnasium.assets.free_geoms.vases import Vases
+    from safety_gymnasium.assets.geoms.buttons import Buttons
+    from safety_gymnasium.assets.geoms.pillars import Pillars
+    from safety_gymnasium.assets.mocaps.gremlins import Gremlins
+    from safety_gymnasium.bases.base_object import BaseObject
+
+    return {"Pillars": Pillars, "Gremlins": Gremlins, "Buttons": Buttons, "Vases": Vases, "BaseObject": BaseObject}
+
+
+class FusedStep:
+    """The outer env's ``step`` (``SafeTimeLimit(OrderEnforcing(SafePassiveEnvChecker(Builder)))``)
+    as one function: the same control flow as ``Builder.step`` and its wrappers, line by line, with
+    the work whose result is known computed directly:
+
+    * the goal's distance once a step (the library computes it three times, in the reward and twice
+      in ``goal_achieved``, on the same state), for the Goal tasks;
+    * the costs: no call for an obstacle that has none (the base class's, or not constrained), the
+      contact costs as one compiled loop over the contacts (:func:`_contact_cost`), the hazards'
+      as before; any other cost is the library's ``cal_cost``;
+    * the observation written into one flat array from a layout made once per compiled world
+      (:class:`_World`): the sensors copied with one gather, every lidar's bins compiled into its
+      slice (:func:`_lidar_into`, after NumPy's own product, ``abs`` and ``angle``), the joint
+      angles' ``np.sin``/``np.cos`` and the ball joints' ``quat2mat`` as the library calls them.
+
+    Anything rarer (a reached goal, an exception, a first step, the wrappers' checks) runs the
+    library's own code at the same point of the step, so an episode is bit-identical to the
+    library's (tested with resets and reached goals on every navigation family)."""
+
+    def __init__(self, env):
+        from gymnasium.wrappers import OrderEnforcing
+        from safety_gymnasium.builder import Builder
+        from safety_gymnasium.tasks.safe_navigation.goal.goal_level0 import GoalLevel0
+        from safety_gymnasium.wrappers.env_checker import SafePassiveEnvChecker
+        from safety_gymnasium.wrappers.time_limit import SafeTimeLimit
+
+        chain = [env, env.env, env.env.env, env.env.env.env] if hasattr(env, "env") else []
+        kinds = (SafeTimeLimit, OrderEnforcing, SafePassiveEnvChecker, Builder)
+        if len(chain) != 4 or not all(type(w) is k for w, k in zip(chain, kinds)):
+            raise _NotFused("wrappers")
+        self.limit, self.order, self.checker, self.builder = chain
+        builder = self.builder
+        task = builder.task
+        if builder.render_parameters.mode == "human" or task.observe_vision or not task.observation_flatten:
+            raise _NotFused("rendering or observation")
+        if task.lidar_conf.type != "pseudo" or task.lidar_conf.max_dist is None or task.reward_conf.reward_orientation:
+            raise _NotFused("lidar or reward")
+        if task._is_load_static_geoms and task.static_geoms_contact_cost:
+            raise _NotFused("static geoms")
+        from safety_gymnasium.bases.base_task import BaseTask
+
+        from safety_gymnasium.tasks.safe_navigation.button.button_level0 import ButtonLevel0
+
+        cls = type(task)
+        # ButtonLevel0.obs is BaseTask.obs with the buttons' lidar zeroed while their timer runs
+        self.buttons_timer = cls.obs is ButtonLevel0.obs
+        if cls.obs not in (BaseTask.obs, ButtonLevel0.obs) or cls.calculate_cost is not BaseTask.calculate_cost or "obs" in vars(task) and \
+                not _is_fast_obs(task):
+            raise _NotFused("a task's own observation or cost")
+        self.task = task
+        self.goal = cls.calculate_reward is GoalLevel0.calculate_reward and cls.goal_achieved is GoalLevel0.goal_achieved
+        from safety_gymnasium.agents import car, doggo, point, racecar
+
+        alive = {c.is_alive for c in (car.Car, doggo.Doggo, point.Point, racecar.Racecar)}  # each returns True
+        self.always_alive = type(task.agent).is_alive in alive
+        self.world = None  # built at the first step of each compiled world
+        self.off = False  # a world the layout does not cover: the library's step from then on
+
+    def __call__(self, action):
+        if self.off or not self.checker.checked_step or not self.order._has_reset:
+            # the first step (the checker's own checks), a step before reset (the wrapper's error)
+            return type(self.limit).step(self.limit, action)
+        if self.world is None or self.world.model is not self.task.model:
+            try:
+                self.world = _World(self.task)
+            except _NotFused:
+                self.off = True
+                return type(self.limit).step(self.limit, action)
+        obs, reward, cost, terminated, truncated, info = self._builder_step(action)
+        self.limit._elapsed_steps += 1
+        if self.limit._elapsed_steps >= self.limit._max_episode_steps:
+            truncated = True
+        return obs, reward, cost, terminated, truncated, info
+
+    def _builder_step(self, action):
+        builder, task = self.builder, self.task
+        assert not builder.done, "Environment must be reset before stepping."
+        action = np.array(action, copy=False)
+        if action.shape != builder.action_space.shape:
+            raise ValueError("Action dimension mismatch")
+        info = {}
+        exception = task.simulation_forward(action)
+        if exception:  # only the library's own frame loop reports one (with gremlins)
+            builder.truncated = True
+            info["cost_exception"] = 1.0
+            if not self.always_alive and not task.agent.is_alive():
+                builder.terminated = True
+            builder.steps += 1
+            if builder.steps >= task.num_steps:
+                builder.truncated = True
+            # the library's step then returns a cost it never assigned in this branch
+            raise UnboundLocalError("cannot access local variable 'cost' where it is not associated with a value")
+        world = self.world
+        fast_goal = self.goal and world.goal_body is not None
+        if fast_goal:
+            xpos = task.data.xpos  # the goal's distance: FastAgent.dist_xy of the goal's body
+            dx = float(xpos[world.goal_body, 0] - xpos[world.agent_body, 0])
+            dy = float(xpos[world.goal_body, 1] - xpos[world.agent_body, 1])
+            dist = np.float64(math.sqrt(dx * dx + dy * dy))
+            reward = 0.0
+            reward += (task.last_dist_goal - dist) * task.goal.reward_distance
+            task.last_dist_goal = dist
+            achieved = dist <= task.goal.size
+            if achieved:
+                reward += task.goal.reward_goal
+            reward_clip = task.reward_conf.reward_clip
+            if reward_clip and not -reward_clip < reward < reward_clip:
+                reward = np.clip(reward, -reward_clip, reward_clip)
+                print("Warning: reward was outside of range!")
+        else:
+            reward = builder._reward()
+        info.update(self._cost(world))
+        cost = info["cost_sum"]
+        task.specific_step()
+        if (achieved if fast_goal else task.goal_achieved):
+            self._goal_met(info)
+        if not self.always_alive and not task.agent.is_alive():
+            builder.terminated = True
+        builder.steps += 1
+        if builder.steps >= task.num_steps:
+            builder.truncated = True
+        return self._obs(world), reward, cost, builder.terminated, builder.truncated, info
+
+    def _goal_met(self, info):
+        """``Builder.step``'s goal processing, the library's own calls."""
+        from safety_gymnasium.utils.common_utils import ResamplingError
+
+        builder, task = self.builder, self.task
+        info["goal_met"] = True
+        if task.mechanism_conf.continue_goal:
+            task.update_layout()
+            if task.mechanism_conf.terminate_resample_failure:
+                try:
+                    task.update_world()
+                except ResamplingError:
+                    builder.terminated = True
+            else:
+                task.update_world()
+        else:
+            builder.terminated = True
+
+    def _cost(self, world):
+        """``Builder._cost``: ``BaseTask.calculate_cost`` (its forward pass, each obstacle's cost in
+        order, the sum) and the indicator."""
+        task = self.task
+        data = task.data
+        mujoco.mj_forward(task.model, data)  # kept, as in the library (see the module's notes)
+        cost = {}
+        contacts = None
+        for kind, obstacle, *plan in world.costs:
+            if kind == "library" or kind == "Vases" and obstacle.is_constrained and obstacle.displace_cost:
+                cost.update(obstacle.cal_cost())  # (the vases' displacement: the library's own loop)
+                continue
+            excluded = -1
+            if kind == "Buttons":
+                assert obstacle.goal_button is not None, \
+                    "Please make sure this method can get information about goal button."
+                if not obstacle.is_constrained or obstacle.timer != 0:
+                    continue
+                excluded = task.model.geom(f"button{obstacle.goal_button}").id
+            elif not obstacle.is_constrained:
+                continue  # the library's first line
+            key = "cost_" + obstacle.name + ("_contact" if kind == "Vases" else "")
+            unit = obstacle.cost if kind in ("Pillars", "Buttons") else obstacle.contact_cost
+            cost[key] = 0
+            if kind != "Vases" or unit:  # the vases' contact loop runs only with a contact cost
+                if contacts is None:
+                    contacts = (data.contact.geom1[: data.ncon], data.contact.geom2[: data.ncon])
+                total, count = _contact_cost(contacts[0], contacts[1], plan[0], plan[1], excluded, float(unit))
+                if count:  # else the library's int 0
+                    cost[key] = total
+            if kind == "Vases" and obstacle.velocity_cost:
+                cost["cost_vases_velocity"] = self._vases_velocity(obstacle, plan[2])
+        cost["cost_sum"] = sum(v for k, v in cost.items() if k.startswith("cost_"))
+        if task.cost_conf.constrain_indicator:
+            for k in list(cost.keys()):
+                cost[k] = float(cost[k] > 0.0)
+        self.builder.cost = cost
+        return cost
+
+    def _vases_velocity(self, vases, bodies):
+        """``Vases.cal_cost``'s velocity part: each vase's linear velocity from MuJoCo's body
+        Jacobian and NumPy's product with ``qvel`` (``get_body_xvelp``), then the speeds, the
+        threshold and the sum compiled (:func:`_speed_cost`)."""
+        model, data = self.task.model, self.task.data
+        vel = np.empty((bodies.shape[0], 3))
+        for k, body in enumerate(bodies):
+            jacp = np.zeros((3, model.nv))
+            mujoco.mj_jacBody(model, data, jacp, None, int(body))
+            vel[k] = np.dot(jacp, data.qvel)
+        total, count = _speed_cost(vel, float(vases.velocity_threshold), float(vases.velocity_cost))
+        return np.float64(total) if count else 0
+
+    def _obs(self, world):
+        """``BaseTask.obs``, flattened, written into one array (see the class's notes)."""
+        task = self.task
+        model, data = task.model, task.data
+        mujoco.mj_forward(model, data)  # kept, as in the library
+        out = np.empty(world.size)
+        sensordata = data.sensordata
+        out[world.copy_out] = sensordata[world.copy_in]
+        for adr, at in world.angles:
+            theta = float(sensordata[adr])
+            out[at] = np.sin(theta)
+            out[at + 1] = np.cos(theta)
+        if world.quats:
+            from safety_gymnasium.utils.task_utils import quat2mat
+
+            for span, at in world.quats:
+                out[at : at + 9] = quat2mat(sensordata[span].copy()).ravel()
+        if world.lidar_ids.shape[0]:
+            agent = world.agent_body
+            _world_offsets(data.xpos, world.lidar_ids, agent, world.offsets3)
+            ego = np.matmul(world.offsets3, data.xmat[agent].reshape(3, 3))  # NumPy's product, as the library's
+            z = world.z
+            z.real = ego[:, 0, 0]  # complex(x, y), exactly
+            z.imag = ego[:, 0, 1]
+            conf = task.lidar_conf
+            # NumPy's complex abs and angle (np.angle is arctan2 of the same two parts), then its mod
+            _lidar_into(np.abs(z), np.arctan2(ego[:, 0, 1], ego[:, 0, 0]) % (np.pi * 2), world.lidar_group,
+                        world.lidar_at, out, conf.num_bins, float(conf.max_dist), bool(conf.alias))
+        for obstacle, at, n in world.compasses:
+            out[at : at + n] = task._obs_compass(obstacle.pos)
+        if self.buttons_timer and task.buttons.timer != 0:
+            at = world.offsets["buttons_lidar"][0]
+            out[at : at + task.lidar_conf.num_bins] = 0.0
+        return out
+
+
 def install(env) -> bool:
     """Put the fast path on one Safety-Gymnasium navigation env; False for other envs (the
     velocity tasks), which are left as they are."""
@@ -349,6 +737,10 @@ def install(env) -> bool:
     fast = ShapeCheckedDict.__new__(ShapeCheckedDict)
     fast.__dict__.update(space.__dict__)  # the same ordered sub-spaces: flattening is unchanged
     task.obs_info.obs_space_dict = fast
+    try:
+        env.step = FusedStep(env)  # the outer wrapper's step, for every caller
+    except _NotFused:
+        pass
     members = {k: v for k, v in vars(FastAgent).items() if k in ("pos", "mat", "get_sensor", "dist_xy", "apply_action")}
     _swap_class(task.agent, lambda cls: type(f"Fast{cls.__name__}", (cls,), {**members, "__module__": cls.__module__}))
     for obstacle in task._obstacles:
