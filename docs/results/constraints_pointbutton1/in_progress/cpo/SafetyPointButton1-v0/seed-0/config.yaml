@@ -1,7 +1,7 @@
-algo: ppo-lag
+algo: cpo
 seed: 0
 steps: 2000000
-run_dir: /work/pb-runs/ppo-lag-sum/SafetyPointButton1-v0/seed-0
+run_dir: /work/pb-runs/cpo/SafetyPointButton1-v0/seed-0
 checkpoint_every: 10
 log_window: 100
 tensorboard: false
@@ -15,8 +15,8 @@ obs_clip: 10.0
 reward_normalize: false
 cost_normalize: false
 steps_per_epoch: 20000
-update_iters: 40
-batch_size: 64
+update_iters: 10
+batch_size: 128
 gamma: 0.99
 cost_gamma: 0.99
 lam: 0.95
@@ -26,7 +26,7 @@ target_kl: 0.02
 kl_early_stop: true
 entropy_coef: 0.0
 actor_lr: 0.0003
-critic_lr: 0.0003
+critic_lr: 0.001
 linear_lr_decay: true
 critic_lr_decay: false
 max_grad_norm: 40.0
@@ -40,8 +40,11 @@ hidden_sizes:
 activation: tanh
 init_std: 1.0
 cost_critic: shared
-cost_limit: 25.0
-combine_costs: true
+cost_limit:
+- 8.333333333333334
+- 8.333333333333334
+- 8.333333333333334
+combine_costs: false
 constraint_estimate: window
 lagrangian_init: 0.001
 lambda_lr: 0.035
@@ -53,11 +56,11 @@ pid_d_delay: 10
 pid_ema: 0.95
 cpo_trust_region: 0.01
 cpo_constraint: episodic
-cpo_kl: sum
+cpo_kl: mean
 cpo_solver: closed-form
 cg_iters: 15
 cg_damping: 0.1
-fvp_fraction: 0.2
+fvp_fraction: 1.0
 line_search_steps: 20
 line_search_decay: 0.8
 ipo_kappa: 0.01
@@ -92,53 +95,4 @@ provenance:
   cpu_count: 2
   torch_threads: 1
   omp_num_threads: null
-  started: 2026-12-24T03:09:36+0000
-  resumed:
-  - evosafe: 0.1.0
-    git_revision: 886e65ae19cba9250bd0c6baa5a5fcf4be6e0777
-    git_uncommitted_changes: false
-    training_code: 3d91bbafb8c49bac
-    python: 3.11.7
-    torch: 2.13.0+cpu
-    numpy: 1.23.5
-    mujoco: 2.3.3
-    safety_gymnasium: 1.0.0
-    gymnasium: 0.28.1
-    numba: 0.68.1
-    cpu: AMD EPYC
-    cpu_count: 2
-    torch_threads: 1
-    omp_num_threads: null
-    started: 2026-12-24T06:54:49+0000
-  - evosafe: 0.1.0
-    git_revision: 886e65ae19cba9250bd0c6baa5a5fcf4be6e0777
-    git_uncommitted_changes: false
-    training_code: 3d91bbafb8c49bac
-    python: 3.11.7
-    torch: 2.13.0+cpu
-    numpy: 1.23.5
-    mujoco: 2.3.3
-    safety_gymnasium: 1.0.0
-    gymnasium: 0.28.1
-    numba: 0.68.1
-    cpu: AMD EPYC
-    cpu_count: 2
-    torch_threads: 1
-    omp_num_threads: null
-    started: 2026-12-24T07:38:24+0000
-  - evosafe: 0.1.0
-    git_revision: 886e65ae19cba9250bd0c6baa5a5fcf4be6e0777
-    git_uncommitted_changes: false
-    training_code: 3d91bbafb8c49bac
-    python: 3.11.7
-    torch: 2.13.0+cpu
-    numpy: 1.23.5
-    mujoco: 2.3.3
-    safety_gymnasium: 1.0.0
-    gymnasium: 0.28.1
-    numba: 0.68.1
-    cpu: AMD EPYC
-    cpu_count: 2
-    torch_threads: 1
-    omp_num_threads: null
-    started: 2026-12-24T11:14:32+0000
+  started: 2026-12-24T13:48:31+0000
