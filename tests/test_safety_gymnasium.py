@@ -496,3 +496,25 @@ def test_whole_step_equals_the_librarys_on_every_family(env_id):
     seek = env_id.startswith("SafetyPoint")
     goals, costly = _whole_step_episodes(env_id, 1100, seek=seek)
     assert costly >= (5 if "Doggo" not in env_id else 0) and (goals >= 1 or not seek)
+
+
+def test_whole_step_keeps_the_librarys_errors_and_leaves_unknown_tasks_alone():
+    sg = sgmod.import_safety_gymnasium()
+    from gymnasium.error import ResetNeeded
+
+    fast = sgmod._make_one("SafetyPointGoal1-v0", {}, True, True)
+    with pytest.raises(ResetNeeded):  # the wrappers' check, as the library's env raises it
+        fast.step(np.zeros(2))
+    fast.reset(seed=0)
+    with pytest.raises(ValueError, match="Action dimension mismatch"):
+        for _ in range(2):  # the first step is the checker's own; the second the whole step's
+            fast.step(np.zeros(3) if _ else np.zeros(2))
+    # a task with an observation of its own (or another wrapper) keeps the library's step
+    other = sg.make("SafetyPointGoal1-v0")
+    other.unwrapped.task.obs = lambda: None
+    with pytest.raises(sg_speed._NotFused):
+        sg_speed.FusedStep(other)
+    from gymnasium.wrappers import ClipAction
+
+    with pytest.raises(sg_speed._NotFused):
+        sg_speed.FusedStep(ClipAction(sg.make("SafetyPointGoal1-v0")))

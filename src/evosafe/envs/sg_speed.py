@@ -40,6 +40,7 @@ steps), so every forward pass is kept.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import mujoco
@@ -400,7 +401,7 @@ class _World:
             offsets[key] = (at, int(np.prod(sub.shape)))
             at += offsets[key][1]
         self.size, self.offsets = at, offsets
-        span = lambda name: _ids(agent, ("span", name), "span")  # noqa: E731
+        span = lambda name: _ids(agent, ("span", name), "span")
         info, conf = agent.sensor_info, agent.sensor_conf
         copy_out, copy_in, self.angles, self.quats = [], [], [], []
         direct = list(conf.sensors) + list(info.hinge_vel_names) + list(info.ballangvel_names)
@@ -413,7 +414,7 @@ class _World:
             s = span(name)
             copy_in += range(s.start, s.stop)
             copy_out += range(offsets[name][0], offsets[name][0] + s.stop - s.start)
-        if info.freejoint_pos_name:  # the position without its height and... (the library's [2:])
+        if info.freejoint_pos_name:  # the library's get_sensor(name)[2:]: without its first two values
             name = info.freejoint_pos_name
             s = span(name)
             copy_in += range(s.start + 2, s.stop)
@@ -468,10 +469,6 @@ class _World:
                 self.costs.append(("library", obstacle))
 
 
-def _is_fast_obs(task):
-    return getattr(vars(task).get("obs"), "__name__", "") == "<lambda>"
-
-
 class _NotFused(Exception):
     """A task the whole-step path does not cover (it keeps the library's step)."""
 
@@ -508,7 +505,11 @@ class FusedStep:
 
     def __init__(self, env):
         from gymnasium.wrappers import OrderEnforcing
+        from safety_gymnasium.bases.base_task import BaseTask
         from safety_gymnasium.builder import Builder
+        from safety_gymnasium.tasks.safe_navigation.button.button_level0 import (
+            ButtonLevel0,
+        )
         from safety_gymnasium.tasks.safe_navigation.goal.goal_level0 import GoalLevel0
         from safety_gymnasium.wrappers.env_checker import SafePassiveEnvChecker
         from safety_gymnasium.wrappers.time_limit import SafeTimeLimit
@@ -526,15 +527,12 @@ class FusedStep:
             raise _NotFused("lidar or reward")
         if task._is_load_static_geoms and task.static_geoms_contact_cost:
             raise _NotFused("static geoms")
-        from safety_gymnasium.bases.base_task import BaseTask
-
-        from safety_gymnasium.tasks.safe_navigation.button.button_level0 import ButtonLevel0
-
         cls = type(task)
         # ButtonLevel0.obs is BaseTask.obs with the buttons' lidar zeroed while their timer runs
         self.buttons_timer = cls.obs is ButtonLevel0.obs
-        if cls.obs not in (BaseTask.obs, ButtonLevel0.obs) or cls.calculate_cost is not BaseTask.calculate_cost or "obs" in vars(task) and \
-                not _is_fast_obs(task):
+        own_obs = vars(task).get("obs")  # an instance's own obs: only the fast path's (install)
+        if (cls.obs not in (BaseTask.obs, ButtonLevel0.obs) or cls.calculate_cost is not BaseTask.calculate_cost
+                or own_obs is not None and getattr(own_obs, "func", None) is not fast_obs):
             raise _NotFused("a task's own observation or cost")
         self.task = task
         self.goal = cls.calculate_reward is GoalLevel0.calculate_reward and cls.goal_achieved is GoalLevel0.goal_achieved
@@ -728,7 +726,7 @@ def install(env) -> bool:
         from safety_gymnasium.bases.base_task import BaseTask
 
         if type(task).obs is BaseTask.obs and not task.observe_vision:
-            task.obs = lambda: fast_obs(task)
+            task.obs = functools.partial(fast_obs, task)
     from safety_gymnasium.bases.underlying import Underlying
 
     if type(task).simulation_forward is Underlying.simulation_forward:
