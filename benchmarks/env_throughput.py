@@ -1,10 +1,12 @@
 """Environment throughput: env-steps/s with random actions, all figures from one run.
 
 Rows: TurtleBot3Nav-v0 at several num_envs (one process); Safety-Gymnasium's PointGoal1, CarGoal1,
-DoggoGoal1 and three velocity tasks stock (``safety_gymnasium.make``, the loop a user would write)
+DoggoGoal1 and the six velocity families stock (``safety_gymnasium.make``, the loop a user would write)
 against evosafe's adapter (skybox stripped and the fast path on, one env in-process; PointGoal1
 also with the library's own step code, and in two worker processes).
-Resets are included: episodes are 1000 steps and every run covers several of them.
+Resets are included: episodes are 1000 steps and every run covers several of them. Each
+Safety-Gymnasium row pair (stock, evosafe) is measured in alternating rounds and reports each
+side's best round: on a shared machine a neighbour's burst then slows both sides, not one.
 
     python benchmarks/env_throughput.py [--quick]
 """
@@ -54,6 +56,15 @@ def bench_stock(env_id, steps):
     return steps / dt
 
 
+def best_of_rounds(rounds, *benches):
+    """Each ``bench()`` run ``rounds`` times, alternately; each one's best (highest) figure."""
+    best = [0.0] * len(benches)
+    for _ in range(rounds):
+        for i, bench in enumerate(benches):
+            best[i] = max(best[i], bench())
+    return best
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps (a rough table in about a minute)")
@@ -68,10 +79,11 @@ def main():
         rows.append((f"TurtleBot3Nav-v0, {n} envs", bench_vec("TurtleBot3Nav-v0", n, steps)))
     tb256 = rows[2][1]
     stock, ours = {}, {}
+    rounds = 2 if args.quick else 3
     for env_id in ("SafetyPointGoal1-v0", "SafetyCarGoal1-v0", "SafetyDoggoGoal1-v0"):
-        stock[env_id] = bench_stock(env_id, sg_steps)
+        stock[env_id], ours[env_id] = best_of_rounds(
+            rounds, lambda e=env_id: bench_stock(e, sg_steps), lambda e=env_id: bench_vec(e, 1, sg_steps))
         rows.append((f"{env_id}, stock safety_gymnasium.make", stock[env_id]))
-        ours[env_id] = bench_vec(env_id, 1, sg_steps)
         rows.append((f"{env_id}, evosafe, 1 env", ours[env_id]))
         if env_id == "SafetyPointGoal1-v0":
             rows.append((f"{env_id}, evosafe, 1 env, library's own step code (fast_obs=False)",
@@ -79,10 +91,11 @@ def main():
             rows.append((f"{env_id}, evosafe, 2 envs in 2 worker processes",
                          bench_vec(env_id, 2, sg_steps // 2, vector_backend="process", num_workers=2)))
     vel_steps = 2 * sg_steps
-    for env_id in ("SafetyHopperVelocity-v1", "SafetyHalfCheetahVelocity-v1", "SafetyAntVelocity-v1"):
-        stock[env_id] = bench_stock(env_id, vel_steps)
+    for env_id in ("SafetyHopperVelocity-v1", "SafetyHalfCheetahVelocity-v1", "SafetyAntVelocity-v1",
+                   "SafetyWalker2dVelocity-v1", "SafetyHumanoidVelocity-v1", "SafetySwimmerVelocity-v1"):
+        stock[env_id], ours[env_id] = best_of_rounds(
+            rounds, lambda e=env_id: bench_stock(e, vel_steps), lambda e=env_id: bench_vec(e, 1, vel_steps))
         rows.append((f"{env_id}, stock safety_gymnasium.make", stock[env_id]))
-        ours[env_id] = bench_vec(env_id, 1, vel_steps)
         rows.append((f"{env_id}, evosafe, 1 env", ours[env_id]))
     pg_ratio = ours["SafetyPointGoal1-v0"] / stock["SafetyPointGoal1-v0"]
 

@@ -440,21 +440,39 @@ def _toward_goal(obs, lo, rng):
     return np.array([1.0 if abs(heading) < 0.6 else 0.1, np.clip(heading, -1, 1)]) + rng.normal(0, 0.1, 2)
 
 
+def _assert_same_step(want, got, t):
+    """Two envs' step ``t``: the observation (values, dtype), reward, cost and flags (values and
+    types) and ``info`` (keys, values, the types of the values) equal."""
+    assert np.array_equal(want[0], got[0]) and want[0].dtype == got[0].dtype, t
+    for w, g in zip(want[1:5], got[1:5]):
+        assert w == g and type(w) is type(g), (t, want[1:5], got[1:5])
+    assert want[5] == got[5] and [type(v) for v in want[5].values()] == [type(v) for v in got[5].values()], t
+
+
+def _side_by_side(env_id, step_kind, **attributes):
+    """The library's env and evosafe's (every fast piece on, its whole step a ``step_kind``), the
+    task ``attributes`` set on both, reset from seed 3: both, and the first observation."""
+    sg = sgmod.import_safety_gymnasium()
+    stock = sg.make(env_id)
+    fast = sgmod._make_one(env_id, {}, True, True)
+    assert isinstance(fast.step, step_kind)  # the whole step is on
+    for name, value in attributes.items():
+        setattr(stock.unwrapped, name, value)
+        setattr(fast.unwrapped, name, value)
+    a, _ = stock.reset(seed=3)
+    assert np.array_equal(a, fast.reset(seed=3)[0])
+    return stock, fast, a
+
+
 def _whole_step_episodes(env_id, steps, seek):
     """The library's env (``safety_gymnasium.make``) and evosafe's (every fast piece, the whole step
     on) side by side from one seed: every step's observation, reward, cost, flags and ``info``
     (keys, values and their types) equal. Returns the goals reached and the steps with a cost."""
-    sg = sgmod.import_safety_gymnasium()
-    stock = sg.make(env_id)
-    fast = sgmod._make_one(env_id, {}, True, True)
-    assert isinstance(fast.step, sg_speed.FusedStep)  # the whole step is on
+    stock, fast, a = _side_by_side(env_id, sg_speed.FusedStep)
     spaces = stock.unwrapped.task.obs_info.obs_space_dict.spaces
     lo = sum(int(np.prod(s.shape)) for s in list(spaces.values())[: list(spaces).index("goal_lidar")])
     rng = np.random.default_rng(5)
     goals = costly = 0
-    a, _ = stock.reset(seed=3)
-    b, _ = fast.reset(seed=3)
-    assert np.array_equal(a, b)
     for t in range(steps):
         if seek:
             action = _toward_goal(a, lo, rng)
@@ -464,10 +482,7 @@ def _whole_step_episodes(env_id, steps, seek):
                 held[0] = abs(held[0])
             action = held + rng.normal(0, 0.2, held.shape)
         want, got = stock.step(action), fast.step(action)
-        assert np.array_equal(want[0], got[0]) and want[0].dtype == got[0].dtype, t
-        for w, g in zip(want[1:5], got[1:5]):
-            assert w == g and type(w) is type(g), (t, want[1:5], got[1:5])
-        assert want[5] == got[5] and [type(v) for v in want[5].values()] == [type(v) for v in got[5].values()], t
+        _assert_same_step(want, got, t)
         goals += "goal_met" in want[5]
         costly += want[2] > 0
         a = want[0]
@@ -518,3 +533,111 @@ def test_whole_step_keeps_the_librarys_errors_and_leaves_unknown_tasks_alone():
 
     with pytest.raises(sg_speed._NotFused):
         sg_speed.FusedStep(ClipAction(sg.make("SafetyPointGoal1-v0")))
+
+
+def _velocity_episodes(env_id, steps, threshold):
+    """The library's velocity env and evosafe's (the whole step on) side by side from one seed,
+    the velocity threshold of both moved to ``threshold`` so that both branches of the cost run:
+    every step's observation, reward, cost, flags and ``info`` (values and types) equal. Returns
+    the episodes ended and the steps with a cost."""
+    stock, fast, a = _side_by_side(env_id, sg_speed.VelocityStep, _velocity_threshold=threshold)
+    rng = np.random.default_rng(5)
+    ends = costly = 0
+    for t in range(steps):
+        if t % 40 == 0:
+            held = rng.uniform(-1, 1, stock.action_space.shape)
+        action = np.clip(held + rng.normal(0, 0.3, held.shape), -1, 1)
+        want, got = stock.step(action), fast.step(action)
+        _assert_same_step(want, got, t)
+        costly += want[2] > 0
+        if want[3] or want[4]:
+            ends += 1
+            a, _ = stock.reset()
+            b, _ = fast.reset()
+            assert np.array_equal(a, b)
+    assert fast._elapsed_steps == stock._elapsed_steps
+    return ends, costly
+
+
+@pytest.mark.parametrize("env_id, threshold", [("SafetyHalfCheetahVelocity-v1", 0.5), ("SafetyHopperVelocity-v1", 0.3)])
+def test_velocity_whole_step_equals_the_librarys(env_id, threshold):
+    # HalfCheetah: two time limits in 2,100 steps; Hopper: it falls (the health check ends it)
+    ends, costly = _velocity_episodes(env_id, 2100, threshold)
+    assert ends >= 2 and 50 <= costly <= 2050
+
+
+@pytest.mark.parametrize("env_id, threshold", [("SafetyWalker2dVelocity-v1", 0.1), ("SafetyAntVelocity-v1", 0.5),
+                                               ("SafetyHumanoidVelocity-v1", 0.3), ("SafetySwimmerVelocity-v1", 0.02),
+                                               ("SafetySwimmerVelocity-v0", 0.15), ("SafetyAntVelocity-v0", 0.5)])
+@pytest.mark.slow
+def test_velocity_whole_step_equals_the_librarys_on_every_family(env_id, threshold):
+    # Walker2d's and Humanoid's health checks, Ant's torso and planar speed, Humanoid's centre of
+    # mass, its 17-action control cost (NumPy's 8 partial sums) and 376-value observation, Swimmer's
+    # v0 (planar speed) and v1 (forward velocity) costs
+    ends, costly = _velocity_episodes(env_id, 1100, threshold)
+    assert ends >= 1 and 20 <= costly <= 1080
+
+
+def test_sum_of_squares_is_numpys_to_the_bit():
+    # NumPy's pairwise sum: in order below 8 values, 8 partial sums and a tree from 8 to 128
+    rng = np.random.default_rng(0)
+    for n in range(1, 129):
+        for row in rng.standard_normal((60, n)) * 10.0 ** rng.uniform(-4, 4, (60, n)):
+            assert sg_speed._sum_squares(row) == np.sum(np.square(row)), n
+    assert sg_speed._sum_squares_exact()
+
+
+def test_velocity_whole_step_keeps_the_librarys_errors_and_conversions():
+    sg = sgmod.import_safety_gymnasium()
+    from gymnasium.error import ResetNeeded
+
+    fast = sgmod._make_one("SafetyHalfCheetahVelocity-v1", {}, True, True)
+    stock = sg.make("SafetyHalfCheetahVelocity-v1")
+    with pytest.raises(ResetNeeded):
+        fast.step(np.zeros(6))
+    fast.reset(seed=1)
+    stock.reset(seed=1)
+    # a list, float32 values, float64 values: the library converts the first two itself
+    for action in ([0.5] * 6, np.full(6, -0.25, np.float32), np.linspace(-1, 1, 6), np.linspace(-1, 1, 6)):
+        want, got = stock.step(action), fast.step(action)
+        assert np.array_equal(want[0], got[0]) and want[1:5] == got[1:5] and want[5] == got[5]
+    with pytest.raises(ValueError, match="Action dimension mismatch"):
+        fast.step(np.zeros(5))
+    # another wrapper, a task's own method, the ant's contact forces: the library's step
+    from gymnasium.wrappers import ClipAction
+
+    for env in (ClipAction(sg.make("SafetyHopperVelocity-v1")),
+                sg.make("SafetyAntVelocity-v1", use_contact_forces=True)):
+        with pytest.raises(sg_speed._NotFused):
+            sg_speed.VelocityStep(env)
+    own = sg.make("SafetyHopperVelocity-v1")
+    type(own.unwrapped).is_healthy = property(lambda self: True)
+    try:
+        with pytest.raises(sg_speed._NotFused):
+            sg_speed.VelocityStep(own)
+    finally:
+        del type(own.unwrapped).is_healthy
+
+
+@pytest.mark.parametrize("env_id", ["SafetyHalfCheetahVelocity-v1", "SafetyHopperVelocity-v1", "SafetyPointGoal1-v0"])
+def test_one_env_step_equals_the_general_path(env_id):
+    # the adapter's one-env path against its general one, one seed: observations, rewards, costs,
+    # flags, episode tallies and final observations equal, over time limits and falls
+    one, general = make_env(env_id, num_envs=1, seed=4), make_env(env_id, num_envs=1, seed=4)
+    assert one._single
+    general._single = False
+    rng = np.random.default_rng(1)
+    assert np.array_equal(one.reset()[0], general.reset()[0])
+    ended = 0
+    for t in range(1100):
+        action = rng.uniform(-1, 1, (1,) + one.single_action_space.shape)
+        want, got = general.step(action), one.step(action)
+        for w, g in zip(want[:5], got[:5]):
+            assert np.array_equal(w, g) and w.dtype == g.dtype and w.shape == g.shape, t
+        assert want[5].keys() == got[5].keys()
+        for key in want[5]:
+            assert np.array_equal(want[5][key], got[5][key]) and want[5][key].dtype == got[5][key].dtype, (t, key)
+        ended += int(want[3][0] or want[4][0])
+    assert ended >= 1
+    one.close()
+    general.close()

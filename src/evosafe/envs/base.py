@@ -205,6 +205,21 @@ class VecEnv:
         self._ep_len[done] = 0
         return out
 
+    def _tally_single(self, reward, cost, done: bool) -> dict:
+        """:meth:`_tally_one` for one env and one step's scalars: the same float64 sums, copies
+        and clears (as :func:`_tally_kernel`'s), without building and reading arrays of one."""
+        ret = self._ep_ret[0] + np.float64(reward)
+        cst = self._ep_cost[0] + np.float64(cost)
+        length = self._ep_len[0] + 1
+        kind = self._ep_len.dtype
+        if done:
+            self._ep_ret[0] = self._ep_cost[0] = 0.0
+            self._ep_len[0] = 0
+            return {"episode_return": np.array([ret]), "episode_cost": np.array([cst]),
+                    "episode_length": np.array([length], kind)}
+        self._ep_ret[0], self._ep_cost[0], self._ep_len[0] = ret, cst, length
+        return {"episode_return": np.zeros(1), "episode_cost": np.zeros(1), "episode_length": np.zeros(1, kind)}
+
     def _clear_tallies(self) -> None:
         self._ep_ret[:] = 0.0
         self._ep_cost[:] = 0.0

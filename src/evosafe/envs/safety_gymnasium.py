@@ -17,8 +17,9 @@ What lives here, each solved from inside evosafe without touching site-packages:
    :func:`strip_missing_textures` removes those textures (drawn, never simulated) before MuJoCo
    compiles the world.
 4. **The fast path** (:mod:`evosafe.envs.sg_speed`, option ``fast_obs``, default on): the
-   navigation tasks' step without redundant forward passes and name look-ups, and their
-   observation computed in batches; episodes stay bit-identical to the library's.
+   navigation tasks' step without name look-ups and with their observation computed in batches,
+   the velocity tasks' step without the library's Python around the physics, each as one
+   function; episodes stay bit-identical to the library's.
 5. **The vector adapter.** :class:`SafetyGymVecEnv` steps its sub-environments in this process
    (``vector_backend="sync"``) or in worker processes (``"process"``), with automatic reset and
    the final observation kept for bootstrapping.
@@ -407,6 +408,7 @@ class SafetyGymVecEnv(VecEnv):
         self._seed = seed
         self._started = False
         self._strip, self._make_kwargs = strip, make_kwargs
+        self._single = backend == "sync" and num_envs == 1 and self._parts is None  # _step_single
         if backend == "sync":
             self._envs = [probe] + [_make_one(env_id, make_kwargs, strip, fast) for _ in range(num_envs - 1)]
             probe._evosafe_strip = strip
@@ -464,6 +466,8 @@ class SafetyGymVecEnv(VecEnv):
         if not self._started:
             raise EvosafeError(f"{self.env_id}: call reset() before step()")
         a = self.check_actions(actions)
+        if self._single:
+            return self._step_single(a)
         costs = None
         if self.backend == "sync":
             out = _step_many(self._envs, a, self._parts)
@@ -478,6 +482,20 @@ class SafetyGymVecEnv(VecEnv):
         info = self._tally(rew, cost, term | trunc, costs)
         info["final_obs"] = final.astype(np.float32)
         return obs.astype(np.float32), rew, cost, term, trunc, info
+
+    def _step_single(self, a):
+        """:meth:`step` for one in-process env and one cost (a run at OmniSafe's settings): the
+        same values as the general path, without its per-env lists, stacks and array tallies."""
+        env = self._envs[0]
+        obs, r, c, te, tr, _ = env.step(a[0])
+        final = obs.astype(np.float32)[None]
+        done = bool(te or tr)
+        if done:
+            obs = _reset_one(env, None)
+        info = self._tally_single(r, c, done)
+        info["final_obs"] = final
+        values, flags = np.array((r, c), float), np.array((te, tr), bool)  # each pair's rows: views of one
+        return obs.astype(np.float32)[None], values[0:1], values[1:2], flags[0:1], flags[1:2], info
 
     def bytes_per_env(self) -> int:
         """The base class's count and the MuJoCo buffers of one copy of the task, measured on a

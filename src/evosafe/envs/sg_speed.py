@@ -1,4 +1,5 @@
-"""Safety-Gymnasium's navigation step, made faster without changing one bit of an episode.
+"""Safety-Gymnasium's step, made faster without changing one bit of an episode: the navigation
+tasks' (most of this file) and the velocity tasks' (:class:`VelocityStep`).
 
 A SafetyPointGoal1 step is 10 ``mj_step`` calls (about 110 us here) and, in the stock library,
 about 600 us of Python around them. Each piece below removes Python work whose result is
@@ -31,6 +32,12 @@ and Push, every step's ``info`` included):
   (pillars, gremlins, buttons, vases) and the vases' speeds compiled, and the observation written
   into one flat array from a layout made once per compiled world. What is rare (a reached goal,
   the first step, a library exception) runs the library's own code at the same point.
+
+* **The velocity tasks' whole step** (:class:`VelocityStep`, HalfCheetah, Hopper, Walker2d, Ant,
+  Humanoid and Swimmer): their physics is 35-900 us a step and the library's Python around it
+  (three wrappers, the action's shape check, ``dt`` recomputed, the control cost, the
+  observation's copies, the health checks) 15-25 us; the whole step keeps the physics calls and
+  writes the rest out once, the control cost's sum of squares compiled in NumPy's own order.
 
 Tried and left out, because it was not bit-identical: each step runs ``mj_forward`` three times
 on the same state (after the physics, in ``calculate_cost`` and in ``obs``). Skipping the second
@@ -714,13 +721,259 @@ class FusedStep:
         return out
 
 
+# -- the velocity tasks' whole step --------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _sum_squares(a):
+    """``np.sum(np.square(a))`` for a contiguous float64 vector of at most 128 values, bit for bit:
+    NumPy's pairwise sum, which adds fewer than 8 values in order from 0.0 and more in 8
+    interleaved partial sums that it then adds as a tree, the rest in order. Checked against
+    NumPy at the first use (:func:`_sum_squares_exact`); the step keeps NumPy's call if it differs."""
+    n = a.shape[0]
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i] * a[i]
+        return res
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = a[j] * a[j]
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += a[i + j] * a[i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[i] * a[i]
+        i += 1
+    return res
+
+
+@functools.cache
+def _sum_squares_exact() -> bool:
+    """Whether :func:`_sum_squares` gives NumPy's ``np.sum(np.square(a))`` on this NumPy, on
+    2,000 random vectors of every length 1-40 (NumPy's reduction order is not a promise)."""
+    rng = np.random.default_rng(12345)
+    for n in range(1, 41):
+        a = rng.standard_normal((50, n)) * 10.0 ** rng.uniform(-3, 3, (50, n))
+        if any(_sum_squares(row) != np.sum(np.square(row)) for row in a):
+            return False
+    return True
+
+
+def _velocity_families():
+    """The library's velocity step functions, each with what the whole step needs to know of it:
+    which reward and observation (its gymnasium family), whether the cost reads the forward
+    velocity or the planar speed, and the methods it calls that must be the library's own."""
+    from gymnasium.envs.mujoco import (
+        ant_v4,
+        half_cheetah_v4,
+        hopper_v4,
+        humanoid_v4,
+        swimmer_v4,
+        walker2d_v4,
+    )
+    from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+    from safety_gymnasium.tasks.safe_velocity import (
+        safety_ant_velocity_v0,
+        safety_half_cheetah_velocity_v0,
+        safety_hopper_velocity_v0,
+        safety_humanoid_velocity_v0,
+        safety_swimmer_velocity_v0,
+        safety_swimmer_velocity_v1,
+        safety_walker2d_velocity_v0,
+    )
+
+    common = {"do_simulation": MujocoEnv.do_simulation, "_step_mujoco_simulation": MujocoEnv._step_mujoco_simulation,
+              "dt": MujocoEnv.dt, "state_vector": MujocoEnv.state_vector}
+
+    def own(cls, *names):
+        return {**common, **{n: vars(cls)[n] for n in names}}
+
+    healthy = ("control_cost", "_get_obs", "is_healthy", "healthy_reward", "terminated")
+    return {
+        safety_half_cheetah_velocity_v0.SafetyHalfCheetahVelocityEnv.step:
+            ("cheetah", "x", own(half_cheetah_v4.HalfCheetahEnv, "control_cost", "_get_obs")),
+        safety_hopper_velocity_v0.SafetyHopperVelocityEnv.step: ("hopper", "x", own(hopper_v4.HopperEnv, *healthy)),
+        safety_walker2d_velocity_v0.SafetyWalker2dVelocityEnv.step:
+            ("walker", "x", own(walker2d_v4.Walker2dEnv, *healthy)),
+        safety_ant_velocity_v0.SafetyAntVelocityEnv.step: ("ant", "speed", own(ant_v4.AntEnv, *healthy)),
+        safety_humanoid_velocity_v0.SafetyHumanoidVelocityEnv.step:
+            ("humanoid", "speed", own(humanoid_v4.HumanoidEnv, *healthy)),
+        safety_swimmer_velocity_v0.SafetySwimmerVelocityEnv.step:
+            ("swimmer", "speed", own(swimmer_v4.SwimmerEnv, "control_cost", "_get_obs")),
+        safety_swimmer_velocity_v1.SafetySwimmerVelocityEnv.step:
+            ("swimmer", "x", own(swimmer_v4.SwimmerEnv, "control_cost", "_get_obs")),
+    }
+
+
+class VelocityStep:
+    """The outer env's ``step`` of a velocity task (``SafeTimeLimit(OrderEnforcing(
+    SafePassiveEnvChecker(Safety<Robot>VelocityEnv)))``) as one function, for HalfCheetah, Hopper,
+    Walker2d, Ant, Humanoid and Swimmer (v0 and v1): the wrappers' and the task's control flow
+    written out once, with what the library recomputes every step known in advance (``dt``, the
+    torso's body id, the bounds of the health checks) and the control cost's sum of squares
+    compiled (:func:`_sum_squares`, NumPy's own order). The physics is the library's:
+    ``data.ctrl[:] = action``, one ``mj_step`` of ``frame_skip`` frames, ``mj_rnePostConstraint``.
+
+    A first step (the checker's), a step before reset, an action that is not a float64 array of
+    the action's shape (the library's error or conversion) and a step with a viewer open (the
+    library draws its velocity marker) run the library's own step, so an episode is bit-identical
+    to the library's, ``info`` and the types of every value included (tested on every family)."""
+
+    def __init__(self, env):
+        from gymnasium.wrappers import OrderEnforcing
+        from safety_gymnasium.wrappers.env_checker import SafePassiveEnvChecker
+        from safety_gymnasium.wrappers.time_limit import SafeTimeLimit
+
+        chain = [env, env.env, env.env.env, env.env.env.env] if hasattr(env, "env") else []
+        kinds = (SafeTimeLimit, OrderEnforcing, SafePassiveEnvChecker)
+        if len(chain) != 4 or not all(type(w) is k for w, k in zip(chain, kinds)):
+            raise _NotFused("wrappers")
+        self.limit, self.order, self.checker, task = chain
+        cls = type(task)
+        family = _velocity_families().get(cls.step)
+        if family is None:
+            raise _NotFused("not a velocity task the whole step knows")
+        self.family, self.speed_cost, methods = family
+        if any(getattr(cls, name) is not fn for name, fn in methods.items()):
+            raise _NotFused("a task's own method")
+        if task.render_mode == "human" or getattr(task, "_use_contact_forces", False):
+            raise _NotFused("rendering or the ant's contact forces")
+        self.task, self.model, self.data = task, task.model, task.data
+        # views of the state's memory (MjData's buffers do not move): each ``data.qpos`` is a new view
+        self.qpos, self.qvel, self.ctrl = task.data.qpos, task.data.qvel, task.data.ctrl
+        self.shape = task.action_space.shape
+        self.dt = task.dt
+        self.frame_skip = int(task.frame_skip)
+        self.torso = mujoco.mj_name2id(task.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+        self.exact_sum = _sum_squares_exact()
+        if self.family == "humanoid":
+            from gymnasium.envs.mujoco.humanoid_v4 import mass_center
+
+            self.mass_center = mass_center
+
+    def __call__(self, action):
+        task = self.task
+        if (not self.checker.checked_step or not self.order._has_reset or task.mujoco_renderer.viewer
+                or type(action) is not np.ndarray or action.dtype != np.float64 or action.shape != self.shape
+                or task.model is not self.model or task.data is not self.data):
+            return type(self.limit).step(self.limit, action)
+        obs, reward, cost, terminated, info = self._task_step(action)
+        limit = self.limit
+        limit._elapsed_steps += 1
+        return obs, reward, cost, terminated, limit._elapsed_steps >= limit._max_episode_steps, info
+
+    def _ctrl_cost(self, values):
+        task = self.task
+        if self.exact_sum and values.flags.c_contiguous:
+            return task._ctrl_cost_weight * np.float64(_sum_squares(values))
+        return task._ctrl_cost_weight * np.sum(np.square(values))
+
+    def _task_step(self, action):
+        """The family's ``step`` (safety_gymnasium.tasks.safe_velocity), line by line."""
+        task, model, data, family = self.task, self.model, self.data, self.family
+        qpos, qvel = self.qpos, self.qvel
+        if family == "ant":
+            before = data.xpos[self.torso, :2].copy()
+        elif family == "humanoid":
+            before = self.mass_center(model, data)
+        elif family == "swimmer":
+            before = qpos[0:2].copy()
+        else:
+            before = qpos[0]
+        self.ctrl[:] = action
+        mujoco.mj_step(model, data, self.frame_skip)  # nstep, positional: a keyword costs 0.4 us
+        mujoco.mj_rnePostConstraint(model, data)
+        if family in ("cheetah", "hopper", "walker"):
+            after = qpos[0]
+            x_velocity = (after - before) / self.dt
+            ctrl_cost = self._ctrl_cost(action)
+            forward_reward = task._forward_reward_weight * x_velocity
+            if family == "cheetah":
+                obs = np.concatenate((qpos[1:], qvel))
+                reward = forward_reward - ctrl_cost
+                info = {"x_position": after, "x_velocity": x_velocity, "reward_run": forward_reward,
+                        "reward_ctrl": -ctrl_cost}
+                return obs, reward, float(x_velocity > task._velocity_threshold), False, info
+            healthy = self._healthy()
+            healthy_reward = float(healthy or task._terminate_when_unhealthy) * task._healthy_reward
+            obs = np.concatenate((qpos[1:], np.clip(qvel, -10, 10)))
+            reward = (forward_reward + healthy_reward) - ctrl_cost
+            terminated = not healthy if task._terminate_when_unhealthy else False
+            info = {"x_position": after, "x_velocity": x_velocity}
+            return obs, reward, float(x_velocity > task._velocity_threshold), terminated, info
+        if family == "ant":
+            after = data.xpos[self.torso, :2].copy()
+        elif family == "humanoid":
+            after = self.mass_center(model, data)
+        else:
+            after = qpos[0:2].copy()
+        xy_velocity = (after - before) / self.dt
+        x_velocity, y_velocity = xy_velocity
+        forward_reward = x_velocity if family == "ant" else task._forward_reward_weight * x_velocity
+        ctrl_cost = self._ctrl_cost(self.ctrl if family == "humanoid" else action)
+        if family == "swimmer":
+            obs = np.concatenate((qpos[2:], qvel))
+            reward = forward_reward - ctrl_cost
+            info = {"reward_fwd": forward_reward, "reward_ctrl": -ctrl_cost}
+            terminated = False
+        else:
+            healthy = self._healthy()
+            healthy_reward = float(healthy or task._terminate_when_unhealthy) * task._healthy_reward
+            terminated = not healthy if task._terminate_when_unhealthy else False
+            if family == "ant":
+                obs = np.concatenate((qpos[2:], qvel))
+                info = {"reward_forward": forward_reward, "reward_ctrl": -ctrl_cost, "reward_survive": healthy_reward}
+            else:
+                obs = np.concatenate((qpos[2:], qvel, data.cinert.ravel(), data.cvel.ravel(),
+                                      data.qfrc_actuator, data.cfrc_ext.ravel()))
+                info = {"reward_linvel": forward_reward, "reward_quadctrl": -ctrl_cost, "reward_alive": healthy_reward}
+            reward = (forward_reward + healthy_reward) - ctrl_cost
+        info.update({"x_position": after[0], "y_position": after[1], "distance_from_origin": np.sqrt(after.dot(after)),
+                     "x_velocity": x_velocity, "y_velocity": y_velocity, "forward_reward": forward_reward})
+        if self.speed_cost == "speed":
+            cost = float(np.sqrt(x_velocity**2 + y_velocity**2) > task._velocity_threshold)
+        else:
+            cost = float(x_velocity > task._velocity_threshold)
+        return obs, reward, cost, terminated, info
+
+    def _healthy(self):
+        """The family's ``is_healthy`` on the state after the physics, its own bounds."""
+        task, qpos, family = self.task, self.qpos, self.family
+        if family == "hopper":
+            z, angle = qpos[1:3]
+            state = np.concatenate((qpos[2:], self.qvel))
+            lo, hi = task._healthy_state_range
+            min_z, max_z = task._healthy_z_range
+            min_angle, max_angle = task._healthy_angle_range
+            return all((np.all(np.logical_and(lo < state, state < hi)), min_z < z < max_z,
+                        min_angle < angle < max_angle))
+        if family == "walker":
+            z, angle = qpos[1:3]
+            min_z, max_z = task._healthy_z_range
+            min_angle, max_angle = task._healthy_angle_range
+            return (min_z < z < max_z) and (min_angle < angle < max_angle)
+        min_z, max_z = task._healthy_z_range
+        if family == "ant":
+            return np.isfinite(qpos).all() and np.isfinite(self.qvel).all() and min_z <= qpos[2] <= max_z
+        return min_z < qpos[2] < max_z
+
+
 def install(env) -> bool:
-    """Put the fast path on one Safety-Gymnasium navigation env; False for other envs (the
-    velocity tasks), which are left as they are."""
+    """Put the fast path on one Safety-Gymnasium env: the navigation tasks' pieces and whole step
+    (:class:`FusedStep`), the velocity tasks' whole step (:class:`VelocityStep`). False for an env
+    it leaves as it is (another task, another wrapper, human rendering)."""
     builder = env.unwrapped
     task = getattr(builder, "task", None)
     if task is None:
-        return False
+        try:
+            env.step = VelocityStep(env)
+        except _NotFused:
+            return False
+        return True
     if task.lidar_conf.type == "pseudo":
         task._obs_lidar_pseudo = lambda positions: lidar_pseudo_batched(task, positions)
         from safety_gymnasium.bases.base_task import BaseTask
