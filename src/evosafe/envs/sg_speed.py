@@ -428,6 +428,9 @@ class _World:
             copy_out += range(offsets[name][0], offsets[name][0] + s.stop - s.start - 2)
             produced.append(name)
         if conf.sensors_angle_components:
+            from safety_gymnasium.utils.task_utils import quat2mat
+
+            self.quat2mat = quat2mat  # the library's, for the ball joints
             self.angles = [(span(n).start, offsets[n][0]) for n in info.hinge_pos_names]
             self.quats = [(span(n), offsets[n][0]) for n in info.ballquat_names]
             produced += list(info.hinge_pos_names) + list(info.ballquat_names)
@@ -470,8 +473,12 @@ class _World:
             cls = next((k for k in _CONTACT_KINDS if isinstance(obstacle, library[k])), None)
             if cls is not None and type(obstacle).cal_cost is library[cls].cal_cost:  # not a subclass's own
                 is_kind = np.array([n.startswith(_CONTACT_KINDS[cls]) for n in names], dtype=np.bool_)
-                bodies = np.array([model.body(f"vase{i}").id for i in range(obstacle.num)]) if cls == "Vases" else None
-                self.costs.append((cls, obstacle, is_kind, is_agent, bodies))
+                ids = None  # the vases' bodies (their velocity), the buttons' geoms (the goal button's excluded)
+                if cls == "Vases":
+                    ids = np.array([model.body(f"vase{i}").id for i in range(obstacle.num)])
+                elif cls == "Buttons":
+                    ids = [model.geom(f"button{i}").id for i in range(obstacle.num)]
+                self.costs.append((cls, obstacle, is_kind, is_agent, ids))
             else:
                 self.costs.append(("library", obstacle))
 
@@ -651,7 +658,7 @@ class FusedStep:
                     "Please make sure this method can get information about goal button."
                 if not obstacle.is_constrained or obstacle.timer != 0:
                     continue
-                excluded = task.model.geom(f"button{obstacle.goal_button}").id
+                excluded = plan[2][obstacle.goal_button]
             elif not obstacle.is_constrained:
                 continue  # the library's first line
             key = "cost_" + obstacle.name + ("_contact" if kind == "Vases" else "")
@@ -697,11 +704,8 @@ class FusedStep:
             theta = float(sensordata[adr])
             out[at] = np.sin(theta)
             out[at + 1] = np.cos(theta)
-        if world.quats:
-            from safety_gymnasium.utils.task_utils import quat2mat
-
-            for span, at in world.quats:
-                out[at : at + 9] = quat2mat(sensordata[span].copy()).ravel()
+        for span, at in world.quats:
+            out[at : at + 9] = world.quat2mat(sensordata[span].copy()).ravel()
         if world.lidar_ids.shape[0]:
             agent = world.agent_body
             _world_offsets(data.xpos, world.lidar_ids, agent, world.offsets3)
