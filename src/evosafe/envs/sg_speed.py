@@ -532,7 +532,7 @@ class FusedStep:
         kinds = (SafeTimeLimit, OrderEnforcing, SafePassiveEnvChecker, Builder)
         if len(chain) != 4 or not all(type(w) is k for w, k in zip(chain, kinds)):
             raise _NotFused("wrappers")
-        self.limit, self.order, self.checker, self.builder = chain
+        self.limit, _, self.checker, self.builder = chain
         builder = self.builder
         task = builder.task
         if builder.render_parameters.mode == "human" or task.observe_vision or not task.observation_flatten:
@@ -546,7 +546,8 @@ class FusedStep:
         self.buttons_timer = cls.obs is ButtonLevel0.obs
         own_obs = vars(task).get("obs")  # an instance's own obs: only the fast path's (install)
         if (cls.obs not in (BaseTask.obs, ButtonLevel0.obs) or cls.calculate_cost is not BaseTask.calculate_cost
-                or own_obs is not None and getattr(own_obs, "func", None) is not fast_obs):
+                or own_obs is not None and getattr(own_obs, "func", None) is not fast_obs
+                and getattr(own_obs, "__func__", None) is not FusedStep.task_obs):
             raise _NotFused("a task's own observation or cost")
         self.task = task
         self.goal = cls.calculate_reward is GoalLevel0.calculate_reward and cls.goal_achieved is GoalLevel0.goal_achieved
@@ -554,19 +555,33 @@ class FusedStep:
 
         alive = {c.is_alive for c in (car.Car, doggo.Doggo, point.Point, racecar.Racecar)}  # each returns True
         self.always_alive = type(task.agent).is_alive in alive
-        self.world = None  # built at the first step of each compiled world
+        self.world = None  # built at the first reset or step of each compiled world
         self.off = False  # a world the layout does not cover: the library's step from then on
 
-    def __call__(self, action):
-        if self.off or not self.checker.checked_step or not self.order._has_reset:
-            # the first step (the checker's own checks), a step before reset (the wrapper's error)
-            return type(self.limit).step(self.limit, action)
-        if self.world is None or self.world.model is not self.task.model:
+    def _current_world(self):
+        """The layout of the world compiled now (built once per compiled world), or None where it
+        does not cover the world (the library's step and :func:`fast_obs` from then on)."""
+        if not self.off and (self.world is None or self.world.model is not self.task.model):
             try:
                 self.world = _World(self.task)
             except _NotFused:
                 self.off = True
-                return type(self.limit).step(self.limit, action)
+        return None if self.off else self.world
+
+    def task_obs(self):
+        """``task.obs`` while the whole step is on: the reset's observation and the library's own
+        steps' from the same layout as every whole step's (:meth:`_obs`)."""
+        world = self._current_world()
+        return fast_obs(self.task) if world is None else self._obs(world)
+
+    def __call__(self, action):
+        if self.off or not self.checker.checked_step:
+            # the first step: the checker's own checks, and before it the wrappers' (a step before
+            # reset is the order wrapper's error; only a step through it sets checked_step)
+            return type(self.limit).step(self.limit, action)
+        world = self._current_world()
+        if world is None:
+            return type(self.limit).step(self.limit, action)
         obs, reward, cost, terminated, truncated, info = self._builder_step(action)
         self.limit._elapsed_steps += 1
         if self.limit._elapsed_steps >= self.limit._max_episode_steps:
@@ -836,7 +851,7 @@ class VelocityStep:
         kinds = (SafeTimeLimit, OrderEnforcing, SafePassiveEnvChecker)
         if len(chain) != 4 or not all(type(w) is k for w, k in zip(chain, kinds)):
             raise _NotFused("wrappers")
-        self.limit, self.order, self.checker, task = chain
+        self.limit, _, self.checker, task = chain
         cls = type(task)
         family = _velocity_families().get(cls.step)
         if family is None:
@@ -861,7 +876,7 @@ class VelocityStep:
 
     def __call__(self, action):
         task = self.task
-        if (not self.checker.checked_step or not self.order._has_reset or task.mujoco_renderer.viewer
+        if (not self.checker.checked_step or task.mujoco_renderer.viewer  # the first step: FusedStep's note
                 or type(action) is not np.ndarray or action.dtype != np.float64 or action.shape != self.shape
                 or task.model is not self.model or task.data is not self.data):
             return type(self.limit).step(self.limit, action)
@@ -993,9 +1008,12 @@ def install(env) -> bool:
     fast.__dict__.update(space.__dict__)  # the same ordered sub-spaces: flattening is unchanged
     task.obs_info.obs_space_dict = fast
     try:
-        env.step = FusedStep(env)  # the outer wrapper's step, for every caller
+        fused = FusedStep(env)
     except _NotFused:
         pass
+    else:
+        env.step = fused  # the outer wrapper's step, for every caller
+        task.obs = fused.task_obs  # the reset's observation from the same layout
     members = {k: v for k, v in vars(FastAgent).items() if k in ("pos", "mat", "get_sensor", "dist_xy", "apply_action")}
     _swap_class(task.agent, lambda cls: type(f"Fast{cls.__name__}", (cls,), {**members, "__module__": cls.__module__}))
     for obstacle in task._obstacles:
