@@ -3,6 +3,7 @@
 import subprocess
 import sys
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -578,13 +579,25 @@ def test_velocity_whole_step_equals_the_librarys_on_every_family(env_id, thresho
     assert ends >= 1 and 20 <= costly <= 1080
 
 
-def test_sum_of_squares_is_numpys_to_the_bit():
+def test_sums_are_numpys_to_the_bit():
     # NumPy's pairwise sum: in order below 8 values, 8 partial sums and a tree from 8 to 128
     rng = np.random.default_rng(0)
     for n in range(1, 129):
         for row in rng.standard_normal((60, n)) * 10.0 ** rng.uniform(-4, 4, (60, n)):
-            assert sg_speed._sum_squares(row) == np.sum(np.square(row)), n
+            assert sg_speed._pairwise_sum(row, True) == np.sum(np.square(row)), n
+            assert sg_speed._pairwise_sum(row, False) == np.sum(row), n
     assert sg_speed._sum_squares_exact()
+    # Humanoid's centre of mass, as gymnasium's mass_center computes it, on random states
+    from gymnasium.envs.mujoco.humanoid_v4 import mass_center
+
+    env = sgmod._make_one("SafetyHumanoidVelocity-v1", {}, True, True)
+    env.reset(seed=0)
+    task = env.unwrapped
+    for _ in range(200):
+        task.data.qpos[:] = rng.normal(0, 3, task.model.nq)
+        mujoco.mj_forward(task.model, task.data)
+        want, got = mass_center(task.model, task.data), env.step._mass_center()
+        assert np.array_equal(want, got) and want.dtype == got.dtype and want.shape == got.shape
 
 
 def test_velocity_whole_step_keeps_the_librarys_errors_and_conversions():

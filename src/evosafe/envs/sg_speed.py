@@ -744,40 +744,53 @@ class FusedStep:
 
 
 @numba.njit(cache=True)
-def _sum_squares(a):
-    """``np.sum(np.square(a))`` for a contiguous float64 vector of at most 128 values, bit for bit:
-    NumPy's pairwise sum, which adds fewer than 8 values in order from 0.0 and more in 8
-    interleaved partial sums that it then adds as a tree, the rest in order. Checked against
-    NumPy at the first use (:func:`_sum_squares_exact`); the step keeps NumPy's call if it differs."""
+def _pairwise_sum(a, square):
+    """``np.sum(a)`` (``square``: ``np.sum(np.square(a))``) for a contiguous float64 vector of at
+    most 128 values, bit for bit: NumPy's pairwise sum, which adds fewer than 8 values in order
+    from 0.0 and more in 8 interleaved partial sums that it then adds as a tree, the rest in
+    order. Checked against NumPy at the first use (:func:`_sum_squares_exact`); the step keeps
+    NumPy's call if it differs."""
     n = a.shape[0]
     if n < 8:
         res = 0.0
         for i in range(n):
-            res += a[i] * a[i]
+            res += a[i] * a[i] if square else a[i]
         return res
     r = np.empty(8)
     for j in range(8):
-        r[j] = a[j] * a[j]
+        r[j] = a[j] * a[j] if square else a[j]
     i = 8
     while i < n - n % 8:
         for j in range(8):
-            r[j] += a[i + j] * a[i + j]
+            r[j] += a[i + j] * a[i + j] if square else a[i + j]
         i += 8
     res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
     while i < n:
-        res += a[i] * a[i]
+        res += a[i] * a[i] if square else a[i]
         i += 1
     return res
 
 
+@numba.njit(cache=True)
+def _weighted_xy(mass, xpos):
+    """The first two of ``np.sum(mass[:, None] * xpos, axis=0)``, bit for bit: NumPy reduces the
+    first axis of a C-contiguous array row by row from the first row (the part of gymnasium's
+    Humanoid ``mass_center`` that its step computes twice)."""
+    sx, sy = mass[0] * xpos[0, 0], mass[0] * xpos[0, 1]
+    for i in range(1, mass.shape[0]):
+        sx += mass[i] * xpos[i, 0]
+        sy += mass[i] * xpos[i, 1]
+    return sx, sy
+
+
 @functools.cache
 def _sum_squares_exact() -> bool:
-    """Whether :func:`_sum_squares` gives NumPy's ``np.sum(np.square(a))`` on this NumPy, on
-    2,000 random vectors of every length 1-40 (NumPy's reduction order is not a promise)."""
+    """Whether :func:`_pairwise_sum` gives NumPy's ``np.sum(a)`` and ``np.sum(np.square(a))`` on
+    this NumPy, on 2,000 random vectors of every length 1-40 (NumPy's order is not a promise)."""
     rng = np.random.default_rng(12345)
     for n in range(1, 41):
         a = rng.standard_normal((50, n)) * 10.0 ** rng.uniform(-3, 3, (50, n))
-        if any(_sum_squares(row) != np.sum(np.square(row)) for row in a):
+        if any(_pairwise_sum(row, True) != np.sum(np.square(row)) or _pairwise_sum(row, False) != np.sum(row) for row in a):
             return False
     return True
 
@@ -834,7 +847,7 @@ class VelocityStep:
     Walker2d, Ant, Humanoid and Swimmer (v0 and v1): the wrappers' and the task's control flow
     written out once, with what the library recomputes every step known in advance (``dt``, the
     torso's body id, the bounds of the health checks) and the control cost's sum of squares
-    compiled (:func:`_sum_squares`, NumPy's own order). The physics is the library's:
+    compiled (:func:`_pairwise_sum`, NumPy's own order). The physics is the library's:
     ``data.ctrl[:] = action``, one ``mj_step`` of ``frame_skip`` frames, ``mj_rnePostConstraint``.
 
     A first step (the checker's), a step before reset, an action that is not a float64 array of
@@ -870,9 +883,7 @@ class VelocityStep:
         self.torso = mujoco.mj_name2id(task.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
         self.exact_sum = _sum_squares_exact()
         if self.family == "humanoid":
-            from gymnasium.envs.mujoco.humanoid_v4 import mass_center
-
-            self.mass_center = mass_center
+            self.body_mass, self.xipos = task.model.body_mass, task.data.xipos
 
     def __call__(self, action):
         task = self.task
@@ -888,7 +899,7 @@ class VelocityStep:
     def _ctrl_cost(self, values):
         task = self.task
         if self.exact_sum and values.flags.c_contiguous:
-            return task._ctrl_cost_weight * np.float64(_sum_squares(values))
+            return task._ctrl_cost_weight * np.float64(_pairwise_sum(values, True))
         return task._ctrl_cost_weight * np.sum(np.square(values))
 
     def _task_step(self, action):
@@ -898,7 +909,7 @@ class VelocityStep:
         if family == "ant":
             before = data.xpos[self.torso, :2].copy()
         elif family == "humanoid":
-            before = self.mass_center(model, data)
+            before = self._mass_center()
         elif family == "swimmer":
             before = qpos[0:2].copy()
         else:
@@ -927,7 +938,7 @@ class VelocityStep:
         if family == "ant":
             after = data.xpos[self.torso, :2].copy()
         elif family == "humanoid":
-            after = self.mass_center(model, data)
+            after = self._mass_center()
         else:
             after = qpos[0:2].copy()
         xy_velocity = (after - before) / self.dt
@@ -958,6 +969,13 @@ class VelocityStep:
         else:
             cost = float(x_velocity > task._velocity_threshold)
         return obs, reward, cost, terminated, info
+
+    def _mass_center(self):
+        """gymnasium's Humanoid ``mass_center(model, data)``: the mass-weighted sum of the bodies'
+        centres of mass (:func:`_weighted_xy`) over the total mass (NumPy's pairwise sum)."""
+        mass = self.body_mass
+        total = np.float64(_pairwise_sum(mass, False)) if self.exact_sum else np.sum(mass)
+        return np.array(_weighted_xy(mass, self.xipos)) / total
 
     def _healthy(self):
         """The family's ``is_healthy`` on the state after the physics, its own bounds."""
