@@ -2,6 +2,7 @@
 gradients, whole updates, training."""
 
 import copy
+import math
 
 import numpy as np
 import pytest
@@ -438,3 +439,51 @@ def test_the_compiled_rollout_collects_the_numpy_rollouts_steps(tmp_path, monkey
     assert calls == []
     evosafe.train(run_dir=str(tmp_path / "numba"), update_backend="numba", **short)
     assert len(calls) == 2  # once an epoch
+
+
+def test_the_compiled_adam_is_numpys_float32_arithmetic_to_the_bit():
+    # PyTorch's Adam written in NumPy's float32 operations, one element-wise operation at a time:
+    # the compiled loop (vectorised, NumPy's error model) must round every value as these do, over
+    # 20 steps; the gradient-norm clip scales the gradient to the norm's limit
+    from numba import njit
+
+    from evosafe.algos import ppo_numba
+
+    # the bias corrections' powers as compiled code takes them (an integer power by multiplications,
+    # which can differ from libm's pow in the last bit: not what is under test here)
+    power = njit(lambda base, exponent: base**exponent)
+    rng = np.random.default_rng(0)
+    n = 16_770  # the two critics' parameters at 60 inputs, 64x64
+    p = rng.standard_normal(n).astype(np.float32)
+    m, v = np.zeros(n, np.float32), np.zeros(n, np.float32)
+    ref_p, ref_m, ref_v = p.copy(), m.copy(), v.copy()
+    lr, b1, b2, eps = 3e-4, 0.9, 0.999, 1e-8
+    f1, f2 = np.float32(b1), np.float32(b2)
+    for step in range(1, 21):
+        g = (rng.standard_normal(n) * 0.01).astype(np.float32)
+        ref_m[:] = f1 * ref_m + (np.float32(1.0) - f1) * g
+        ref_v[:] = f2 * ref_v + (np.float32(1.0) - f2) * g * g
+        c2 = np.float32(1.0 / math.sqrt(1.0 - power(b2, step)))
+        c1 = np.float32(lr / (1.0 - power(b1, step)))
+        ref_p -= c1 * (ref_m / (np.sqrt(ref_v) * c2 + np.float32(eps)))
+        ppo_numba._adam(p, g, m, v, step, lr, b1, b2, eps, 0.0)
+        assert np.array_equal(p, ref_p) and np.array_equal(m, ref_m) and np.array_equal(v, ref_v), step
+    big = rng.standard_normal(n).astype(np.float32)  # norm about 130: clipped to 0.5
+    g = big.copy()
+    ppo_numba._adam(p, g, m, v, 21, lr, b1, b2, eps, 0.5)
+    np.testing.assert_allclose(g, big * (0.5 / np.linalg.norm(big.astype(np.float64))), rtol=1e-5)
+    small = (big * 1e-3).astype(np.float32)
+    g = small.copy()
+    ppo_numba._adam(p, g, m, v, 22, lr, b1, b2, eps, 0.5)
+    assert np.array_equal(g, small)  # under the limit: untouched
+
+
+def test_the_compiled_tanh_is_tanh_within_its_bound_and_keeps_nan():
+    from evosafe.algos import ppo_numba
+
+    x = np.concatenate([np.linspace(-12, 12, 200_001), [0.0, -0.0, np.inf, -np.inf]]).astype(np.float32)
+    z = np.concatenate([x, [np.nan]]).astype(np.float32).reshape(1, -1)
+    ppo_numba._tanh(z)
+    want = np.tanh(x.astype(np.float64))
+    assert np.abs(z[0, :-1] - want).max() <= 3e-7
+    assert np.isnan(z[0, -1])

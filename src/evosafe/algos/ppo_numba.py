@@ -11,6 +11,13 @@ the per-network gradient-norm clip and Adam (PyTorch's formula). The matrix prod
 compiler vectorises (:func:`_tanh`, within 3e-7 of ``tanh`` everywhere; libm's ``tanhf`` is
 called one element at a time and was six times slower).
 
+Every kernel compiles with NumPy's error model: numba's default checks each float division for a
+zero divisor (to raise ``ZeroDivisionError``), and that check kept LLVM from vectorising any loop
+with a division in it, Adam's and the tanh's. With IEEE division (a zero divisor gives inf or
+NaN, which the NaN check on the losses then stops) the results are the same to the bit (whole
+updates compared before and after) and a minibatch step at OmniSafe's settings took 300 us
+instead of 450 (Adam over 16,770 values 10 us instead of 55, a 64x64 tanh 5 instead of 22).
+
 Between passes the update stays in Python, as in the torch and NumPy paths: the shuffle draws
 from the algorithm's torch generator (so the minibatches are the torch path's), and the KL early
 stop reads the whole epoch after each pass (its forward compiled too, :func:`_mean_kl`). The torch modules stay the source of truth: the
@@ -42,7 +49,7 @@ from .ppo_numpy import NumpyPPOUpdate
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
 def _tanh(z):
     """``tanh`` in place on a 2-D float32 array: the rational approximation of degree 13/6 used by
     Eigen and XLA (clamped at +-7.9053, where float32 ``tanh`` is 1 to within 3e-7); max error
@@ -67,7 +74,7 @@ def _tanh(z):
             z[i, j] = x * p / q
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _activate(z, tanh):
     if tanh:
         _tanh(z)
@@ -78,7 +85,7 @@ def _activate(z, tanh):
                     z[i, j] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _backprop_activation(g, h, tanh):
     """``g *= f'(z)`` written with the activation's output ``h``: ``1 - h^2`` (tanh), ``h > 0`` (ReLU)."""
     for i in range(g.shape[0]):
@@ -89,7 +96,7 @@ def _backprop_activation(g, h, tanh):
                 g[i, j] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _standardize(x):
     """``(x - mean) / (std + 1e-8)`` with the unbiased std (:func:`~evosafe.algos.ppo.standardize`)."""
     d = x - np.float32(x.mean())
@@ -99,7 +106,7 @@ def _standardize(x):
     return d / (s + np.float32(1e-8))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _adam(p, g, m, v, step, lr, beta1, beta2, eps, max_norm):
     """The gradient-norm clip (``clip_grad_norm_``'s ``max / (norm + 1e-6)``), then one Adam step
     (bias-corrected moments; ``eps`` added to ``sqrt(v) / sqrt(1 - beta2^t)``), in place."""
@@ -118,7 +125,7 @@ def _adam(p, g, m, v, step, lr, beta1, beta2, eps, max_norm):
         p[i] -= c1 * (m[i] / (np.sqrt(v[i]) * c2 + e))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _policy_grads(x, idx, actions, logp_old, adv_r, adv_c, bs, w_r, w_c, norm_minibatch, pa, ga, la, log_std_at,
                   tanh, clip, ent_coef):
     """The policy's part of one minibatch step of :func:`_pass`: its forward on ``x`` (the
@@ -190,7 +197,7 @@ def _policy_grads(x, idx, actions, logp_old, adv_r, adv_c, bs, w_r, w_c, norm_mi
     return loss_pi, entropy, clipped
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pass(obs, actions, logp_old, adv_r, adv_c, ret_r, ret_c, perm, bs, w_r, w_c, norm_minibatch,
           pa, ga, ma, va, pc, gc, mc, vc, la, lc, log_std_at, tanh, hyper, steps, sums, actor=True):
     """One pass of minibatch steps over the epoch's data in the order ``perm`` (see the module doc);
@@ -271,7 +278,7 @@ def _pass(obs, actions, logp_old, adv_r, adv_c, ret_r, ret_c, perm, bs, w_r, w_c
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _mean_kl(obs, actions, logp_old, pa, la, log_std_at, tanh):
     """Mean KL(pi_old || pi) over the epoch's data from the stored log-probs (Schulman's k3
     estimator, :meth:`~evosafe.algos.ppo.PPO.kl_to_rollout_policy`), the policy's forward
