@@ -149,12 +149,13 @@ class ObsNormalizer(RunningMeanStd):
         return np.minimum(np.maximum(z, -self.clip, out=z), self.clip, out=z)  # np.clip is slow on small arrays
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _update_normalize_one(x, mean, var, count, enabled, clip, out):
     """One observation ``x`` (float64): :meth:`RunningMeanStd.update`'s one-env branch on the
     float64 statistics in place, then :meth:`ObsNormalizer.normalize_np` into ``out`` (float32).
     No fast-math: each product, sum and quotient rounds as the NumPy expression's does
-    (``delta ** 2`` is NumPy's square, ``delta * delta``)."""
+    (``delta ** 2`` is NumPy's square, ``delta * delta``). NumPy's error model (IEEE division, no
+    zero-divisor check) lets the loops vectorise: the same values, 7-8 us a policy step, not 11.5."""
     c = count[0]
     tot = c + 1.0
     w = c * 1.0 / tot
@@ -175,7 +176,7 @@ def _update_normalize_one(x, mean, var, count, enabled, clip, out):
         out[j] = hi if z > hi else z
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _policy_step_one(x, mean, var, count, enabled, clip, ws, bs, relu, std, eps, xout, aout):
     """:func:`_update_normalize_one` into ``xout``, then the MLP ``ws, bs`` (weights laid out
     ``(in, out)``) on it in float32, tanh or ReLU between layers, and ``aout = float32(mean +
