@@ -845,9 +845,9 @@ class VelocityStep:
     """The outer env's ``step`` of a velocity task (``SafeTimeLimit(OrderEnforcing(
     SafePassiveEnvChecker(Safety<Robot>VelocityEnv)))``) as one function, for HalfCheetah, Hopper,
     Walker2d, Ant, Humanoid and Swimmer (v0 and v1): the wrappers' and the task's control flow
-    written out once, with what the library recomputes every step known in advance (``dt``, the
-    torso's body id, the bounds of the health checks) and the control cost's sum of squares
-    compiled (:func:`_pairwise_sum`, NumPy's own order). The physics is the library's:
+    written out once, with what the library looks up every step known in advance (``dt``, the
+    torso's body id, the views of the state) and the control cost's sum of squares and Humanoid's
+    centre of mass compiled (:func:`_pairwise_sum`, :func:`_weighted_xy`, NumPy's own order). The physics is the library's:
     ``data.ctrl[:] = action``, one ``mj_step`` of ``frame_skip`` frames, ``mj_rnePostConstraint``.
 
     A first step (the checker's), a step before reset, an action that is not a float64 array of
@@ -898,7 +898,7 @@ class VelocityStep:
 
     def _ctrl_cost(self, values):
         task = self.task
-        if self.exact_sum and values.flags.c_contiguous:
+        if self.exact_sum and values.flags.c_contiguous and values.shape[0] <= 128:
             return task._ctrl_cost_weight * np.float64(_pairwise_sum(values, True))
         return task._ctrl_cost_weight * np.sum(np.square(values))
 
@@ -974,7 +974,8 @@ class VelocityStep:
         """gymnasium's Humanoid ``mass_center(model, data)``: the mass-weighted sum of the bodies'
         centres of mass (:func:`_weighted_xy`) over the total mass (NumPy's pairwise sum)."""
         mass = self.body_mass
-        total = np.float64(_pairwise_sum(mass, False)) if self.exact_sum else np.sum(mass)
+        exact = self.exact_sum and mass.shape[0] <= 128  # the compiled sum's range (see it)
+        total = np.float64(_pairwise_sum(mass, False)) if exact else np.sum(np.expand_dims(mass, axis=1))
         return np.array(_weighted_xy(mass, self.xipos)) / total
 
     def _healthy(self):
