@@ -586,7 +586,7 @@ def test_sums_are_numpys_to_the_bit():
         for row in rng.standard_normal((60, n)) * 10.0 ** rng.uniform(-4, 4, (60, n)):
             assert sg_speed._pairwise_sum(row, True) == np.sum(np.square(row)), n
             assert sg_speed._pairwise_sum(row, False) == np.sum(row), n
-    assert sg_speed._sum_squares_exact()
+    assert sg_speed._numpy_order_matches()
     # Humanoid's centre of mass, as gymnasium's mass_center computes it, on random states
     from gymnasium.envs.mujoco.humanoid_v4 import mass_center
 
@@ -598,6 +598,16 @@ def test_sums_are_numpys_to_the_bit():
         mujoco.mj_forward(task.model, task.data)
         want, got = mass_center(task.model, task.data), env.step._mass_center()
         assert np.array_equal(want, got) and want.dtype == got.dtype and want.shape == got.shape
+
+
+def test_velocity_whole_step_keeps_numpys_own_sums_where_its_order_is_not_matched(monkeypatch):
+    # on a NumPy whose summation order the compiled sums do not reproduce, the step calls NumPy:
+    # Humanoid's control cost and centre of mass, still the library's episodes bit for bit
+    monkeypatch.setattr(sg_speed, "_numpy_order_matches", lambda: False)
+    _, fast, _ = _side_by_side("SafetyHumanoidVelocity-v1", sg_speed.VelocityStep)
+    assert not fast.step.exact_sum
+    ends, costly = _velocity_episodes("SafetyHumanoidVelocity-v1", 300, 0.3)
+    assert ends >= 1 and costly >= 5
 
 
 def test_velocity_whole_step_keeps_the_librarys_errors_and_conversions():

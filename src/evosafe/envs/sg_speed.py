@@ -748,7 +748,7 @@ def _pairwise_sum(a, square):
     """``np.sum(a)`` (``square``: ``np.sum(np.square(a))``) for a contiguous float64 vector of at
     most 128 values, bit for bit: NumPy's pairwise sum, which adds fewer than 8 values in order
     from 0.0 and more in 8 interleaved partial sums that it then adds as a tree, the rest in
-    order. Checked against NumPy at the first use (:func:`_sum_squares_exact`); the step keeps
+    order. Checked against NumPy at the first use (:func:`_numpy_order_matches`); the step keeps
     NumPy's call if it differs."""
     n = a.shape[0]
     if n < 8:
@@ -784,17 +784,22 @@ def _weighted_xy(mass, xpos):
 
 
 @functools.cache
-def _sum_squares_exact() -> bool:
-    """Whether :func:`_pairwise_sum` gives NumPy's ``np.sum(a)`` and ``np.sum(np.square(a))`` on
-    this NumPy, on 2,000 random vectors of every length 1-40 (NumPy's order is not a promise)."""
+def _numpy_order_matches() -> bool:
+    """Whether :func:`_pairwise_sum` gives NumPy's ``np.sum(a)`` and ``np.sum(np.square(a))``, and
+    :func:`_weighted_xy` its axis-0 sum, on this NumPy: 2,000 random vectors of every length 1-40
+    and 40 random (bodies, 3) arrays (NumPy's summation order is not a promise)."""
     rng = np.random.default_rng(12345)
     for n in range(1, 41):
         a = rng.standard_normal((50, n)) * 10.0 ** rng.uniform(-3, 3, (50, n))
         if any(_pairwise_sum(row, True) != np.sum(np.square(row)) or _pairwise_sum(row, False) != np.sum(row) for row in a):
             return False
+        mass, xpos = rng.uniform(0.1, 10.0, n), rng.standard_normal((n, 3))
+        if _weighted_xy(mass, xpos) != tuple(np.sum(np.expand_dims(mass, axis=1) * xpos, axis=0)[:2]):
+            return False
     return True
 
 
+@functools.cache
 def _velocity_families():
     """The library's velocity step functions, each with what the whole step needs to know of it:
     which reward and observation (its gymnasium family), whether the cost reads the forward
@@ -881,7 +886,7 @@ class VelocityStep:
         self.dt = task.dt
         self.frame_skip = int(task.frame_skip)
         self.torso = mujoco.mj_name2id(task.model, mujoco.mjtObj.mjOBJ_BODY, "torso")
-        self.exact_sum = _sum_squares_exact()
+        self.exact_sum = _numpy_order_matches()
         if self.family == "humanoid":
             self.body_mass, self.xipos = task.model.body_mass, task.data.xipos
 
@@ -974,9 +979,9 @@ class VelocityStep:
         """gymnasium's Humanoid ``mass_center(model, data)``: the mass-weighted sum of the bodies'
         centres of mass (:func:`_weighted_xy`) over the total mass (NumPy's pairwise sum)."""
         mass = self.body_mass
-        exact = self.exact_sum and mass.shape[0] <= 128  # the compiled sum's range (see it)
-        total = np.float64(_pairwise_sum(mass, False)) if exact else np.sum(np.expand_dims(mass, axis=1))
-        return np.array(_weighted_xy(mass, self.xipos)) / total
+        if not (self.exact_sum and mass.shape[0] <= 128):  # the compiled sums' range (see them)
+            return (np.sum(np.expand_dims(mass, axis=1) * self.xipos, axis=0) / np.sum(np.expand_dims(mass, axis=1)))[0:2].copy()
+        return np.array(_weighted_xy(mass, self.xipos)) / np.float64(_pairwise_sum(mass, False))
 
     def _healthy(self):
         """The family's ``is_healthy`` on the state after the physics, its own bounds."""
