@@ -642,6 +642,37 @@ def test_velocity_whole_step_keeps_the_librarys_errors_and_conversions():
         del type(own.unwrapped).is_healthy
 
 
+class _StandInViewer:
+    """What a velocity task's step touches of a viewer (``clear_viewer``, ``add_velocity_marker``):
+    an open window without an OpenGL context."""
+
+    def __init__(self):
+        self._markers, self._overlays, self.drawn = [], {}, 0
+
+    def add_marker(self, **marker):
+        self._markers.append(marker)
+        self.drawn += 1
+
+
+def test_velocity_whole_step_with_a_viewer_open_is_the_librarys():
+    # with a viewer open the library draws its velocity marker every step: the whole step hands
+    # those steps to the library's own step, which draws it, and takes over again once it closes
+    stock, fast, _ = _side_by_side("SafetyHopperVelocity-v0", sg_speed.VelocityStep)
+    rng = np.random.default_rng(2)
+    views = (_StandInViewer(), _StandInViewer())
+    for t in range(60):
+        if t == 20:
+            stock.unwrapped.mujoco_renderer.viewer, fast.unwrapped.mujoco_renderer.viewer = views
+        if t == 40:
+            stock.unwrapped.mujoco_renderer.viewer = fast.unwrapped.mujoco_renderer.viewer = None
+        action = rng.uniform(-1, 1, stock.action_space.shape)
+        _assert_same_step(stock.step(action), fast.step(action), t)
+    assert views[0].drawn == views[1].drawn == 20
+    # each step clears the markers and draws one: the last, at the same place and colour
+    (want,), (got,) = views[0]._markers, views[1]._markers
+    assert np.array_equal(want["pos"], got["pos"]) and np.array_equal(want["rgba"], got["rgba"])
+
+
 @pytest.mark.parametrize("env_id", ["SafetyHalfCheetahVelocity-v1", "SafetyHopperVelocity-v1", "SafetyPointGoal1-v0"])
 def test_one_env_step_equals_the_general_path(env_id):
     # the adapter's one-env path against its general one, one seed: observations, rewards, costs,
