@@ -658,6 +658,14 @@ def test_velocity_whole_step_with_a_viewer_open_is_the_librarys():
     # with a viewer open the library draws its velocity marker every step: the whole step hands
     # those steps to the library's own step, which draws it, and takes over again once it closes
     stock, fast, _ = _side_by_side("SafetyHopperVelocity-v0", sg_speed.VelocityStep)
+    whole, own = fast.step, fast.step._task_step
+    taken = []
+
+    def counted(action):
+        taken.append(t)
+        return own(action)
+
+    whole._task_step = counted
     rng = np.random.default_rng(2)
     views = (_StandInViewer(), _StandInViewer())
     for t in range(60):
@@ -668,6 +676,8 @@ def test_velocity_whole_step_with_a_viewer_open_is_the_librarys():
         action = rng.uniform(-1, 1, stock.action_space.shape)
         _assert_same_step(stock.step(action), fast.step(action), t)
     assert views[0].drawn == views[1].drawn == 20
+    # the whole step ran every step but the checker's first and the 20 with the viewer open
+    assert taken == list(range(1, 20)) + list(range(40, 60))
     # each step clears the markers and draws one: the last, at the same place and colour
     (want,), (got,) = views[0]._markers, views[1]._markers
     assert np.array_equal(want["pos"], got["pos"]) and np.array_equal(want["rgba"], got["rgba"])
