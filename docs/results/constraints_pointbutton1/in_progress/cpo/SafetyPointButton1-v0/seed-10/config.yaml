@@ -1,7 +1,7 @@
 algo: cpo
-seed: 5
+seed: 10
 steps: 2000000
-run_dir: /work/pb-runs/cpo/SafetyPointButton1-v0/seed-5
+run_dir: /work/pb-runs/cpo/SafetyPointButton1-v0/seed-10
 checkpoint_every: 10
 log_window: 100
 tensorboard: false
@@ -95,4 +95,4 @@ provenance:
   cpu_count: 2
   torch_threads: 1
   omp_num_threads: null
-  started: 2026-12-24T23:55:05+0000
+  started: 2026-12-25T02:24:32+0000

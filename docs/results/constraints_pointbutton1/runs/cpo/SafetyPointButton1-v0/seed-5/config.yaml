@@ -1,0 +1,115 @@
+algo: cpo
+seed: 5
+steps: 2000000
+run_dir: /work/pb-runs/cpo/SafetyPointButton1-v0/seed-5
+checkpoint_every: 10
+log_window: 100
+tensorboard: false
+torch_threads: 1
+env: SafetyPointButton1-v0
+num_envs: 1
+env_options:
+  costs: hazards,gremlins,buttons
+obs_normalize: true
+obs_clip: 10.0
+reward_normalize: false
+cost_normalize: false
+steps_per_epoch: 20000
+update_iters: 10
+batch_size: 128
+gamma: 0.99
+cost_gamma: 0.99
+lam: 0.95
+lam_c: 0.95
+clip: 0.2
+target_kl: 0.02
+kl_early_stop: true
+entropy_coef: 0.0
+actor_lr: 0.0003
+critic_lr: 0.001
+linear_lr_decay: true
+critic_lr_decay: false
+max_grad_norm: 40.0
+critic_norm_coef: 0.001
+adv_norm: true
+adv_norm_scope: epoch
+update_backend: torch
+hidden_sizes:
+- 64
+- 64
+activation: tanh
+init_std: 1.0
+cost_critic: shared
+cost_limit:
+- 8.333333333333334
+- 8.333333333333334
+- 8.333333333333334
+combine_costs: false
+constraint_estimate: window
+lagrangian_init: 0.001
+lambda_lr: 0.035
+lagrangian_method: gradient
+pid_kp: 0.1
+pid_ki: 0.01
+pid_kd: 0.01
+pid_d_delay: 10
+pid_ema: 0.95
+cpo_trust_region: 0.01
+cpo_constraint: episodic
+cpo_kl: mean
+cpo_solver: closed-form
+cg_iters: 15
+cg_damping: 0.1
+fvp_fraction: 1.0
+line_search_steps: 20
+line_search_decay: 0.8
+ipo_kappa: 0.01
+ipo_penalty_max: 1.0
+evolve: none
+population: 10
+mut_std: 0.0002
+lambda_max: 0.01
+sens_batch: 256
+eval_episodes: 5
+evo_every: 10
+cost_buffer_size: 100000
+transfer_tau: 1.0
+eval_stochastic: false
+eval_to_cost_buffer: false
+count_eval_steps: false
+eval_max_steps: 100000
+selection: dominance
+provenance:
+  evosafe: 0.1.0
+  git_revision: 886e65ae19cba9250bd0c6baa5a5fcf4be6e0777
+  git_uncommitted_changes: false
+  training_code: 3d91bbafb8c49bac
+  python: 3.11.7
+  torch: 2.13.0+cpu
+  numpy: 1.23.5
+  mujoco: 2.3.3
+  safety_gymnasium: 1.0.0
+  gymnasium: 0.28.1
+  numba: 0.68.1
+  cpu: AMD EPYC
+  cpu_count: 2
+  torch_threads: 1
+  omp_num_threads: null
+  started: 2026-12-24T23:55:05+0000
+  resumed:
+  - evosafe: 0.1.0
+    git_revision: 886e65ae19cba9250bd0c6baa5a5fcf4be6e0777
+    git_uncommitted_changes: false
+    training_code: 3d91bbafb8c49bac
+    python: 3.11.7
+    torch: 2.13.0+cpu
+    numpy: 1.23.5
+    mujoco: 2.3.3
+    safety_gymnasium: 1.0.0
+    gymnasium: 0.28.1
+    numba: 0.68.1
+    cpu: AMD EPYC
+    cpu_count: 2
+    torch_threads: 1
+    omp_num_threads: null
+    started: 2026-12-25T02:24:37+0000
