@@ -84,7 +84,10 @@ nav:
           - Two constraints on TurtleBot3, results: results/constraints_turtlebot3/results.md
           - Two constraints on TurtleBot3, constraints: results/constraints_turtlebot3/constraints.md
           - Two constraints on TurtleBot3, against the summed cost: results/constraints_turtlebot3/vs_sum/results.md
+          - Three constraints on PointButton1: results/constraints_pointbutton1/README.md
           - Three constraints on PointButton1, protocol: results/constraints_pointbutton1/protocol.md
+          - Three constraints on PointButton1, results: results/constraints_pointbutton1/results.md
+          - Three constraints on PointButton1, constraints: results/constraints_pointbutton1/constraints.md
           - Cost critic layout: results/cost_critic_layout/README.md
           - Cost critic layout, protocol: results/cost_critic_layout/protocol.md
           - Cost critic layout, results: results/cost_critic_layout/results.md

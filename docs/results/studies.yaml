@@ -137,6 +137,11 @@ studies:
     tables: [constraints_turtlebot3/vs_sum/results.md, constraints_turtlebot3/vs_sum/results.csv]
     logs: constraints_turtlebot3/runs
     plot: {baseline: ppo-lag-sum}
+  constraints_pointbutton1:
+    tables: [constraints_pointbutton1/results.md, constraints_pointbutton1/results.csv,
+             constraints_pointbutton1/constraints.md, constraints_pointbutton1/constraints.csv]
+    logs: constraints_pointbutton1/runs
+    plot: {baseline: ppo-lag-sum}
   update_backend_quality:
     tables: [update_backend_quality/results.md, update_backend_quality/results.csv]
     logs: update_backend_quality/runs

@@ -96,3 +96,20 @@ provenance:
   torch_threads: 1
   omp_num_threads: null
   started: 2026-12-25T02:24:32+0000
+  resumed:
+  - evosafe: 0.1.0
+    git_revision: 886e65ae19cba9250bd0c6baa5a5fcf4be6e0777
+    git_uncommitted_changes: false
+    training_code: 3d91bbafb8c49bac
+    python: 3.11.7
+    torch: 2.13.0+cpu
+    numpy: 1.23.5
+    mujoco: 2.3.3
+    safety_gymnasium: 1.0.0
+    gymnasium: 0.28.1
+    numba: 0.68.1
+    cpu: AMD EPYC
+    cpu_count: 2
+    torch_threads: 1
+    omp_num_threads: null
+    started: 2026-12-25T05:40:02+0000
