@@ -50,6 +50,17 @@ studies:
     logs: safety_gymnasium/retrain/resume_check
     script: [studies/analysis/reproduction_check.py, "{results}/safety_gymnasium/runs",
              "{results}/safety_gymnasium/retrain/resume_check"]
+  safety_gymnasium_retrain_evaluation:
+    tables: [safety_gymnasium/retrain/evaluation.md]
+    logs: safety_gymnasium/retrain/evaluation
+    script: [studies/analysis/evaluate_final_policies.py, report,
+             "{results}/safety_gymnasium/retrain/evaluation/evaluation.csv", "{results}/safety_gymnasium/runs"]
+  safety_gymnasium_seeds_15_20_evaluation:
+    tables: [safety_gymnasium/seeds_15_20/evaluation.md]
+    logs: safety_gymnasium/seeds_15_20/evaluation
+    script: [studies/analysis/evaluate_final_policies.py, report,
+             "{results}/safety_gymnasium/seeds_15_20/evaluation/evaluation.csv",
+             "{results}/safety_gymnasium/seeds_15_20/runs"]
   safety_gymnasium_published:
     tables: [safety_gymnasium/omnisafe_published.csv]
     source: OmniSafe's benchmarks/on-policy/README.md at commit 005e482 (Table 2), copied by hand and checked
