@@ -886,6 +886,7 @@ def test_the_evaluation_rule_and_the_evaluation_record_by_hand(tmp_path):
     assert lines[0] == "env,algo,seed,mode,episodes,return,cost,length"
     assert [ln.split(",")[3] for ln in lines[1:]] == ["deterministic", "stochastic"]
     assert all(ln.startswith("TurtleBot3Nav-v0,ppo,3,") and ln.split(",")[7] == "50" for ln in lines[1:])
+    assert mod.evaluate(str(tmp_path / "runs"), episodes=2) == text  # seeded episodes: the record is rebuilt as it was
 
 
 def test_the_reproduction_check_by_hand(tmp_path):
