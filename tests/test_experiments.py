@@ -622,6 +622,62 @@ def test_the_safety_gymnasium_report_judges_the_protocols_criteria_by_hand(tmp_p
     assert "| SafetyHalfCheetahVelocity-v1 | ppo | 0 (running) | 2,000,000 | 0 | 0.28 | 2,000 |" in md
 
 
+def test_the_five_seed_report_by_hand(tmp_path):
+    """Seeds 15 and 20 from their own folder joined to the study's: five-seed rows beside the
+    three-seed ones, criterion 2 on five seeds beside the protocol's three-seed verdict."""
+    import importlib.util
+
+    from evosafe.errors import EvosafeError
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("sg_report", os.path.join(root, "studies", "analysis", "safety_gymnasium_report.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    env = "SafetyHalfCheetahVelocity-v1"
+
+    def runs(folder, algo, values, epochs=500):
+        for seed, (ret, cost) in values.items():  # the last 10 epochs average to (ret, cost)
+            d = tmp_path / folder / algo / env / f"seed-{seed}"
+            d.mkdir(parents=True)
+            lines = ["Train/Epoch,TotalEnvSteps,Metrics/EpRet,Metrics/EpCost,Time/Total"]
+            lines += [f"{e},{20000 * (e + 1)},{ret if e >= epochs - 10 else -50},{cost if e >= epochs - 10 else 1e4},"
+                      f"{36.0 * (e + 1)}" for e in range(epochs)]
+            (d / "progress.csv").write_text("\n".join(lines) + "\n")
+
+    runs("study", "ppo", {0: (6000.0, 900.0), 5: (6500.0, 900.0), 10: (7000.0, 900.0)})
+    runs("study", "sm-ppo", {0: (6000.0, 500.0), 5: (6500.0, 500.0), 10: (7000.0, 500.0)})  # 500 > 0.5 x 900
+    runs("study", "ppo-lag", {0: (3000.0, 4.0), 5: (3000.0, 4.0), 10: (3000.0, 4.0)})
+    runs("extra", "ppo", {15: (7500.0, 900.0), 20: (8000.0, 900.0)})
+    runs("extra", "sm-ppo", {15: (7500.0, 200.0), 20: (8000.0, 200.0)})  # five seeds: 380 <= 450
+    md = mod.five_seed_report(str(tmp_path / "study"), str(tmp_path / "extra"), mod.published())
+    line = lambda algo: next(x for x in md.splitlines() if x.startswith(f"| {algo} |"))  # noqa: E731
+    # PPO on five seeds: 7000 +- sqrt((1000^2 + 500^2) x 2 / 4) = 790.57, inside OmniSafe's 6921.83 +- 1721.79;
+    # its bands exclude our Lagrangian PPO's three-seed 3000 / 4 (no five-seed row of it): informative
+    assert line("ppo") == ("| ppo | 5 / 5 | 6500.00 +- 500.00 | 7000.00 +- 790.57 | 6921.83 +- 1721.79 | "
+                           "900.00 +- 0.00 | 900.00 +- 0.00 | 919.20 +- 173.08 | within | within | yes | yes |")
+    assert line("ppo-lag").startswith("| ppo-lag | 3 / 5 | 3000.00 +- 0.00 | - |")
+    assert line("ppo-lag").endswith("| pending | pending | pending | pending |")
+    assert "- on seeds 0, 5 and 10 (the protocol's verdict): does not hold (cost 500.00 vs 0.5 x 900.00 = 450.00: " \
+           "not met; return 6500.00 vs 0.95 x 6500.00: met)." in md
+    assert "- on seeds 0, 5, 10, 15, 20: holds (cost 380.00 vs 0.5 x 900.00 = 450.00: met; return 7000.00 vs " \
+           "0.95 x 7000.00: met)." in md
+    assert "| 20 | 8000.0 / 900.0 | - | - | 8000.0 / 200.0 |" in md
+    assert "| sm-ppo (seeds 0, 5, 10, 15, 20) | +0.00 [+0.00, +0.00] | -520.00 [" in md  # -400 x 3, -700 x 2
+    assert "| ppo-lag | pending | pending |" in md and "nan" not in md
+    assert "4 runs (4 finished), 40,000,000 env steps" in md and "20.0 h of training time" in md  # 4 x 18,000 s
+    # an unfinished seed keeps the five-seed verdict pending and is named
+    runs("extra2", "ppo", {15: (7500.0, 900.0), 20: (8000.0, 900.0)})
+    runs("extra2", "sm-ppo", {15: (7500.0, 200.0)})
+    runs("extra2", "sm-ppo", {20: (8000.0, 200.0)}, epochs=220)
+    md = mod.five_seed_report(str(tmp_path / "study"), str(tmp_path / "extra2"), mod.published())
+    assert "- on seeds 0, 5, 10, 15, 20: pending." in md and "sm-ppo seed 20: 4,400,000 of 10,000,000 steps" in md
+    assert line("sm-ppo").startswith("| sm-ppo | 4 / 5 | 6500.00 +- 500.00 | - |")
+    # a seed in both folders would give one row two values
+    runs("extra3", "ppo", {5: (1.0, 1.0)})
+    with pytest.raises(EvosafeError, match="ppo seed 5 on SafetyHalfCheetahVelocity-v1 is in both"):
+        mod.five_seed_report(str(tmp_path / "study"), str(tmp_path / "extra3"), mod.published())
+
+
 @pytest.mark.slow
 def test_carry_runs_keeps_finished_logs_and_resumes_unfinished_runs_in_another_folder(tmp_path):
     import importlib.util
