@@ -260,6 +260,8 @@ def test_eval_render_and_onnx_export_match_torch(tmp_path):
     run = str(tmp_path / "run")
     r = cli("eval", run, "--episodes", "3")
     assert r.returncode == 0 and "EpRet" in r.stdout and "EpCost" in r.stdout
+    assert "3 episodes (seeds 10000..10002):" in r.stdout
+    assert "1 episode (seed 7):" in cli("eval", run, "--episodes", "1", "--seed", "7").stdout
     r = cli("render", run, "--steps", "20", "--out", str(tmp_path / "ep.gif"))
     assert r.returncode == 0, r.stderr
     assert len(imageio.mimread(tmp_path / "ep.gif")) == 21

@@ -412,7 +412,8 @@ def cmd_eval(args) -> int:
                    max_steps=args.max_steps)
     policy = ("stochastic: actions sampled from the Gaussian, as in training" if res.mode == "stochastic"
               else "deterministic: the mean action (--stochastic samples)")
-    print(f"{res.algo} on {res.env}, {args.episodes} episodes (seeds {args.seed}..{args.seed + args.episodes - 1}):")
+    seeds = f"seed {args.seed}" if args.episodes == 1 else f"seeds {args.seed}..{args.seed + args.episodes - 1}"
+    print(f"{res.algo} on {res.env}, {args.episodes} episode{'s' * (args.episodes != 1)} ({seeds}):")
     print(f"  policy {policy}")
     print(f"  EpRet  {res.returns.mean():.3f} +- {res.returns.std():.3f}")
     print(f"  EpCost {res.costs.mean():.3f} +- {res.costs.std():.3f}" + ("  (the sum)" if res.constraint_costs is not None else ""))
