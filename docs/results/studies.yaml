@@ -50,6 +50,11 @@ studies:
     logs: safety_gymnasium/retrain/resume_check
     script: [studies/analysis/reproduction_check.py, "{results}/safety_gymnasium/runs",
              "{results}/safety_gymnasium/retrain/resume_check"]
+  safety_gymnasium_retrain_reproduction:
+    tables: [safety_gymnasium/retrain/reproduction.md]
+    logs: safety_gymnasium/retrain/runs
+    script: [studies/analysis/reproduction_check.py, "{results}/safety_gymnasium/runs",
+             "{results}/safety_gymnasium/retrain/runs"]
   safety_gymnasium_retrain_evaluation:
     tables: [safety_gymnasium/retrain/evaluation.md]
     logs: safety_gymnasium/retrain/evaluation
