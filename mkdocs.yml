@@ -71,7 +71,10 @@ nav:
           - The evolutionary step: results/safety_gymnasium/evolution.md
           - Retraining: results/safety_gymnasium/retrain/README.md
           - Resume check: results/safety_gymnasium/retrain/resume_check.md
+          - Reproduction check: results/safety_gymnasium/retrain/reproduction.md
+          - Evaluated as OmniSafe evaluates: results/safety_gymnasium/retrain/evaluation.md
           - Seeds 15 and 20: results/safety_gymnasium/seeds_15_20/README.md
+          - Seeds 15 and 20 evaluated: results/safety_gymnasium/seeds_15_20/evaluation.md
           - OmniSafe's own runs: results/omnisafe_own_halfcheetah/results.md
           - Lagrangian PPO with cost normalisation: results/ppo_lag_cost_normalize_halfcheetah/results.md
       - DoggoGoal1:
