@@ -573,6 +573,19 @@ def test_a_sweep_folder_has_one_owner(tmp_path):
     assert cli("sweep", exp, "--out", str(out)).returncode == 0  # released
 
 
+def write_sg_runs(root, algo, env, values, epochs=500, seconds_per_epoch=10.0):
+    """Made-up Safety-Gymnasium runs ``root/ALGO/ENV/seed-N/progress.csv`` of 20,000 steps an epoch
+    whose last 10 epochs are ``values[seed] = (return, cost)``; the epochs before are far from them,
+    so only the last 10 can give those values."""
+    for seed, (ret, cost) in values.items():
+        d = root / algo / env / f"seed-{seed}"
+        d.mkdir(parents=True)
+        lines = ["Train/Epoch,TotalEnvSteps,Metrics/EpRet,Metrics/EpCost,Time/Total"]
+        lines += [f"{e},{20000 * (e + 1)},{ret if e >= epochs - 10 else -50},{cost if e >= epochs - 10 else 1e4},"
+                  f"{seconds_per_epoch * (e + 1)}" for e in range(epochs)]
+        (d / "progress.csv").write_text("\n".join(lines) + "\n")
+
+
 def test_the_safety_gymnasium_report_judges_the_protocols_criteria_by_hand(tmp_path):
     """The study's report on made-up runs whose values are known: OmniSafe's mean +- std decides
     each baseline, 0.5 x cost at 0.95 x return decides the claim, unfinished runs keep a row pending."""
@@ -584,13 +597,7 @@ def test_the_safety_gymnasium_report_judges_the_protocols_criteria_by_hand(tmp_p
     spec.loader.exec_module(mod)
 
     def runs(algo, env, values, epochs=500):
-        for seed, (ret, cost) in values.items():  # the last 10 epochs average to (ret, cost)
-            d = tmp_path / algo / env / f"seed-{seed}"
-            d.mkdir(parents=True)
-            lines = ["Train/Epoch,TotalEnvSteps,Metrics/EpRet,Metrics/EpCost,Time/Total"]
-            lines += [f"{e},{20000 * (e + 1)},{ret if e >= epochs - 10 else -50},{cost},{10.0 * (e + 1)}"
-                      for e in range(epochs)]
-            (d / "progress.csv").write_text("\n".join(lines) + "\n")
+        write_sg_runs(tmp_path, algo, env, values, epochs, seconds_per_epoch=10.0)
 
     pg = "SafetyPointGoal1-v0"
     runs("ppo", pg, {0: (24.0, 50.0), 5: (26.0, 60.0), 10: (25.0, 55.0)})      # 25 +- 1 / 55 +- 5
@@ -636,13 +643,7 @@ def test_the_five_seed_report_by_hand(tmp_path):
     env = "SafetyHalfCheetahVelocity-v1"
 
     def runs(folder, algo, values, epochs=500):
-        for seed, (ret, cost) in values.items():  # the last 10 epochs average to (ret, cost)
-            d = tmp_path / folder / algo / env / f"seed-{seed}"
-            d.mkdir(parents=True)
-            lines = ["Train/Epoch,TotalEnvSteps,Metrics/EpRet,Metrics/EpCost,Time/Total"]
-            lines += [f"{e},{20000 * (e + 1)},{ret if e >= epochs - 10 else -50},{cost if e >= epochs - 10 else 1e4},"
-                      f"{36.0 * (e + 1)}" for e in range(epochs)]
-            (d / "progress.csv").write_text("\n".join(lines) + "\n")
+        write_sg_runs(tmp_path / folder, algo, env, values, epochs, seconds_per_epoch=36.0)
 
     runs("study", "ppo", {0: (6000.0, 900.0), 5: (6500.0, 900.0), 10: (7000.0, 900.0)})
     runs("study", "sm-ppo", {0: (6000.0, 500.0), 5: (6500.0, 500.0), 10: (7000.0, 500.0)})  # 500 > 0.5 x 900
