@@ -675,7 +675,7 @@ def test_the_five_seed_report_by_hand(tmp_path):
     assert line("sm-ppo").startswith("| sm-ppo | 4 / 5 | 6500.00 +- 500.00 | - |")
     # a seed in both folders would give one row two values
     runs("extra3", "ppo", {5: (1.0, 1.0)})
-    with pytest.raises(EvosafeError, match="ppo seed 5 on SafetyHalfCheetahVelocity-v1 is in both"):
+    with pytest.raises(EvosafeError, match="ppo seed 5 on SafetyHalfCheetahVelocity-v1 is in both .* and the added runs"):
         mod.five_seed_report(str(tmp_path / "study"), str(tmp_path / "extra3"), mod.published())
 
 

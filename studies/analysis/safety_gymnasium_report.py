@@ -135,6 +135,23 @@ def claim(ppo: dict, sm: dict) -> str:
             f"{'met' if ret_ok else 'not met'})")
 
 
+def not_finished(runs: dict, env: str) -> list:
+    """A line naming each unfinished run on ``env`` and how far it is (empty: none)."""
+    running = [f"{algo} seed {seed}: {r['steps']:,} of {STEPS:,} steps" for algo in ALGOS
+               for seed, r in sorted(runs.get((env, algo), {}).items()) if not r["finished"]]
+    return ["", "Not finished yet (not counted above): " + "; ".join(running) + "."] if running else []
+
+
+def paired_cells(mine: dict, base: dict, seeds) -> list:
+    """The return and cost differences from PPO over ``seeds``, paired seed for seed, with intervals."""
+    cells = []
+    for key in ("ret", "cost"):
+        x, y = [mine[s][key] for s in seeds], [base[s][key] for s in seeds]
+        lo, hi = paired_diff_ci(x, y)
+        cells.append(f"{np.mean(x) - np.mean(y):+.2f} [{lo:+.2f}, {hi:+.2f}]")
+    return cells
+
+
 def report(root: str, pub: dict) -> str:
     runs = read_runs(root)
     if not runs:
@@ -166,10 +183,7 @@ def report(root: str, pub: dict) -> str:
                     cells = [pr, ours_c, pc, wr, wc, "yes" if match else "no",
                              informative(algo, rows, p) if match else "-"]
             md.append(f"| {algo} | {r['n']} / {len(SEEDS)} | {ours_r} | " + " | ".join(cells) + " |")
-        running = [f"{algo} seed {seed}: {r['steps']:,} of {STEPS:,} steps" for algo in ALGOS
-                   for seed, r in sorted(runs.get((env, algo), {}).items()) if not r["finished"]]
-        if running:
-            md += ["", "Not finished yet (not counted above): " + "; ".join(running) + "."]
+        md += not_finished(runs, env)
         md += ["", f"**The paper's claim** (SM-PPO's cost <= 0.5 x PPO's at return >= 0.95 x PPO's): "
                f"{claim(rows['ppo'], rows['sm-ppo'])}.", ""]
         md += [f"Differences from PPO, seed for seed ({METHOD}, paired; with three seeds these intervals are not "
@@ -182,11 +196,7 @@ def report(root: str, pub: dict) -> str:
             if len(common) < 2:
                 md.append(f"| {algo} | pending | pending |")
                 continue
-            cells = []
-            for key, fmt in (("ret", "{:+.2f}"), ("cost", "{:+.2f}")):
-                x, y = [mine[s][key] for s in common], [base[s][key] for s in common]
-                lo, hi = paired_diff_ci(x, y)
-                cells.append(f"{fmt.format(np.mean(x) - np.mean(y))} [{fmt.format(lo)}, {fmt.format(hi)}]")
+            cells = paired_cells(mine, base, common)
             md.append(f"| {algo} (seeds {', '.join(map(str, common))}) | {cells[0]} | {cells[1]} |")
         md.append("")
     every = [r for per_seed in runs.values() for r in per_seed.values()]
@@ -210,14 +220,14 @@ def report(root: str, pub: dict) -> str:
     return "\n".join(md)
 
 
-def joined_runs(root: str, extra: str) -> dict:
-    """The study's runs and those of another sweep folder (seeds 15 and 20) in one mapping; a seed
-    in both is an error (two runs would claim one row's value)."""
+def joined_runs(root: str, added: dict) -> dict:
+    """The study's runs and ``added`` (another sweep folder's, seeds 15 and 20) in one mapping; a
+    seed in both is an error (two runs would claim one row's value)."""
     runs = read_runs(root)
-    for key, per_seed in read_runs(extra).items():
+    for key, per_seed in added.items():
         for seed, r in per_seed.items():
             if seed in runs.get(key, {}):
-                raise EvosafeError(f"{key[1]} seed {seed} on {key[0]} is in both {root} and {extra}")
+                raise EvosafeError(f"{key[1]} seed {seed} on {key[0]} is in both {root} and the added runs")
             runs.setdefault(key, {})[seed] = r
     return runs
 
@@ -228,7 +238,8 @@ def five_seed_report(root: str, extra: str, pub: dict, env: str = "SafetyHalfChe
     them (and whether the match is informative, against the other algorithms' five-seed rows or,
     where those are not run, their three-seed ones), criterion 2 on five seeds beside the
     protocol's three-seed verdict, and the seeds' own values."""
-    runs = joined_runs(root, extra)
+    added = read_runs(extra)
+    runs = joined_runs(root, added)
     three = {a: row(runs, env, a) for a in ALGOS}
     five = {a: row(runs, env, a, FIVE_SEEDS) for a in ALGOS}
     best = {a: five[a] if not five[a]["pending"] else three[a] for a in ALGOS}  # for "informative"
@@ -263,10 +274,7 @@ def five_seed_report(root: str, extra: str, pub: dict, env: str = "SafetyHalfChe
             judged = [wr, wc, "yes" if match else "no", informative(algo, best, p) if match else "-"]
         md.append(f"| {algo} | {r5['n']} / {len(FIVE_SEEDS)} | {c3r} | {c5r} | {pr} | {c3c} | {c5c} | {pc} | "
                   + " | ".join(judged) + " |")
-    running = [f"{algo} seed {seed}: {r['steps']:,} of {STEPS:,} steps" for algo in ALGOS
-               for seed, r in sorted(runs.get((env, algo), {}).items()) if not r["finished"]]
-    if running:
-        md += ["", "Not finished yet (not counted above): " + "; ".join(running) + "."]
+    md += not_finished(runs, env)
     md += ["", "**The paper's claim** (SM-PPO's cost <= 0.5 x PPO's at return >= 0.95 x PPO's):", "",
            f"- on seeds 0, 5 and 10 (the protocol's verdict): {claim(three['ppo'], three['sm-ppo'])}.",
            f"- on seeds {seeds5}: {claim(five['ppo'], five['sm-ppo'])}.", "",
@@ -287,13 +295,9 @@ def five_seed_report(root: str, extra: str, pub: dict, env: str = "SafetyHalfChe
         if five[algo]["pending"] or five["ppo"]["pending"]:
             md.append(f"| {algo} | pending | pending |")
             continue
-        cells = []
-        for key in ("ret", "cost"):
-            x, y = [mine[s][key] for s in FIVE_SEEDS], [base[s][key] for s in FIVE_SEEDS]
-            lo, hi = paired_diff_ci(x, y)
-            cells.append(f"{np.mean(x) - np.mean(y):+.2f} [{lo:+.2f}, {hi:+.2f}]")
+        cells = paired_cells(mine, base, FIVE_SEEDS)
         md.append(f"| {algo} (seeds {seeds5}) | {cells[0]} | {cells[1]} |")
-    extra_runs = [r for per_seed in read_runs(extra).values() for r in per_seed.values()]
+    extra_runs = [r for per_seed in added.values() for r in per_seed.values()]
     hours = sum(r["time"] for r in extra_runs) / 3600
     md += ["", f"Compute of the added runs: {len(extra_runs)} runs ({sum(r['finished'] for r in extra_runs)} "
            f"finished), {sum(r['steps'] + r['eval_steps'] for r in extra_runs):,} env steps (evaluation steps "
