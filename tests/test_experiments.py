@@ -929,6 +929,24 @@ def test_the_evaluation_rule_and_the_evaluation_record_by_hand(tmp_path):
     assert mod.verdict([15, 16, 17], [24, 23, 25], band) == "explains it in part"  # 8 +- 1 lower
     assert mod.verdict([23, 25, 24], [24, 23, 25], band) == "does not explain it"
     assert mod.verdict([2, 3, 4], [2, 3, 4], band) == "does not explain it"  # training inside the band too
+    # the report judges the three runs of seeds 0, 5 and 10 only: with fewer the verdict is pending
+    env = "SafetyHalfCheetahVelocity-v1"
+    for seed, cost in ((0, 24), (5, 23), (10, 25)):
+        d = tmp_path / "train" / "cpo" / env / f"seed-{seed}"
+        d.mkdir(parents=True)
+        rows = [f"{e},{20000 * (e + 1)},2000,{cost}" for e in range(10)]
+        (d / "progress.csv").write_text("\n".join(["Train/Epoch,TotalEnvSteps,Metrics/EpRet,Metrics/EpCost", *rows]) + "\n")
+    record = tmp_path / "evaluation.csv"
+    head = "env,algo,seed,mode,episodes,return,cost,length"
+    record.write_text("\n".join([head, f"{env},cpo,0,deterministic,10,2100,2,1000",
+                                  f"{env},cpo,0,stochastic,10,2050,20,1000"]) + "\n")
+    md = mod.report(str(record), str(tmp_path / "train"))
+    assert f"| {env} | cpo | 0 | 2100.00 (1 seed) | 2050.00 (1 seed) | 2000.00 (1 seed) | 2786.48 +- 173.45 | " \
+           "2.00 (1 seed) | 20.00 (1 seed) | 24.00 (1 seed) | 4.70 +- 6.72 | pending (1 of 3 runs) |" in md
+    record.write_text("\n".join([head] + [f"{env},cpo,{s},{m},10,2100,{c},1000" for s, c in ((0, 2), (5, 3), (10, 4))
+                                           for m in ("deterministic", "stochastic")]) + "\n")
+    md = mod.report(str(record), str(tmp_path / "train"))
+    assert "| 3.00 +- 1.00 | 3.00 +- 1.00 | 24.00 +- 1.00 | 4.70 +- 6.72 | explains it |" in md
     # the record: one row per run and mode, from a run folder that keeps only its final policy
     import evosafe
 

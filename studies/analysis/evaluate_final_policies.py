@@ -19,7 +19,8 @@ OmniSafe's evaluation *explains* its low velocity cost for an algorithm when our
 mean cost lies within OmniSafe's mean +- std while our training-episode mean does not; it
 *explains it in part* when the deterministic cost is below the training-episode cost by more than
 the runs' standard deviation of that difference but still above the band; else it *does not
-explain* it.
+explain* it. The rule judges the three retrained runs (seeds 0, 5 and 10): until all three are
+evaluated an algorithm's verdict is *pending*, its row the runs evaluated so far.
 """
 
 from __future__ import annotations
@@ -90,6 +91,9 @@ def _cell(x) -> str:
     return f"{x.mean():.2f} +- {x.std(ddof=1):.2f}" if len(x) > 1 else f"{x.mean():.2f} (1 seed)"
 
 
+RULE_SEEDS = (0, 5, 10)  # the runs the protocol's rule judges
+
+
 def verdict(det_costs, train_costs, band) -> str:
     """The protocol's rule for one algorithm (seed-matched lists of costs; ``band`` = (mean, std))."""
     det, train = np.asarray(det_costs, float), np.asarray(train_costs, float)
@@ -131,8 +135,13 @@ def report(evaluation_csv: str, training_root: str) -> str:
         band = "" if p is None else f"{p['return_mean']:.2f} +- {p['return_std']:.2f}"
         cband = "" if p is None else f"{p['cost_mean']:.2f} +- {p['cost_std']:.2f}"
         judged = "-"
-        if p is not None and algo in ("ppo-lag", "cpo") and len(t_cost) == len(seeds):
-            judged = verdict([det[s][1] for s in seeds], t_cost, (p["cost_mean"], p["cost_std"]))
+        judged_seeds = [s for s in RULE_SEEDS if s in det and s in tr]
+        if p is not None and algo in ("ppo-lag", "cpo") and judged_seeds:
+            if len(judged_seeds) < len(RULE_SEEDS):
+                judged = f"pending ({len(judged_seeds)} of {len(RULE_SEEDS)} runs)"
+            else:
+                judged = verdict([det[s][1] for s in RULE_SEEDS], [tr[s]["cost"] for s in RULE_SEEDS],
+                                 (p["cost_mean"], p["cost_std"]))
         md.append(f"| {env} | {algo} | {', '.join(map(str, seeds))} | {_cell([det[s][0] for s in seeds])} | "
                   f"{_cell([sto[s][0] for s in seeds if s in sto])} | {_cell(t_ret) if t_ret else '-'} | {band} | "
                   f"{_cell([det[s][1] for s in seeds])} | {_cell([sto[s][1] for s in seeds if s in sto])} | "
