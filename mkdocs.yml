@@ -75,6 +75,7 @@ nav:
           - Evaluated as OmniSafe evaluates: results/safety_gymnasium/retrain/evaluation.md
           - Seeds 15 and 20: results/safety_gymnasium/seeds_15_20/README.md
           - Seeds 15 and 20 evaluated: results/safety_gymnasium/seeds_15_20/evaluation.md
+          - Five seeds on HalfCheetahVelocity: results/safety_gymnasium/seeds_15_20/five_seeds.md
           - OmniSafe's own runs: results/omnisafe_own_halfcheetah/results.md
           - Lagrangian PPO with cost normalisation: results/ppo_lag_cost_normalize_halfcheetah/results.md
       - DoggoGoal1:

@@ -66,6 +66,11 @@ studies:
     script: [studies/analysis/evaluate_final_policies.py, report,
              "{results}/safety_gymnasium/seeds_15_20/evaluation/evaluation.csv",
              "{results}/safety_gymnasium/seeds_15_20/runs"]
+  safety_gymnasium_five_seeds:
+    tables: [safety_gymnasium/seeds_15_20/five_seeds.md]
+    logs: safety_gymnasium/seeds_15_20/runs
+    script: [studies/analysis/safety_gymnasium_report.py, "{results}/safety_gymnasium/runs",
+             --five-seeds, "{results}/safety_gymnasium/seeds_15_20/runs"]
   safety_gymnasium_published:
     tables: [safety_gymnasium/omnisafe_published.csv]
     source: OmniSafe's benchmarks/on-policy/README.md at commit 005e482 (Table 2), copied by hand and checked
