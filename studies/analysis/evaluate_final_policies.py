@@ -91,9 +91,6 @@ def _cell(x) -> str:
     return f"{x.mean():.2f} +- {x.std(ddof=1):.2f}" if len(x) > 1 else f"{x.mean():.2f} (1 seed)"
 
 
-RULE_SEEDS = (0, 5, 10)  # the runs the protocol's rule judges
-
-
 def verdict(det_costs, train_costs, band) -> str:
     """The protocol's rule for one algorithm (seed-matched lists of costs; ``band`` = (mean, std))."""
     det, train = np.asarray(det_costs, float), np.asarray(train_costs, float)
@@ -135,12 +132,12 @@ def report(evaluation_csv: str, training_root: str) -> str:
         band = "" if p is None else f"{p['return_mean']:.2f} +- {p['return_std']:.2f}"
         cband = "" if p is None else f"{p['cost_mean']:.2f} +- {p['cost_std']:.2f}"
         judged = "-"
-        judged_seeds = [s for s in RULE_SEEDS if s in det and s in tr]
+        judged_seeds = [s for s in mod.SEEDS if s in det and s in tr]  # the rule judges the study's seeds
         if p is not None and algo in ("ppo-lag", "cpo") and judged_seeds:
-            if len(judged_seeds) < len(RULE_SEEDS):
-                judged = f"pending ({len(judged_seeds)} of {len(RULE_SEEDS)} runs)"
+            if len(judged_seeds) < len(mod.SEEDS):
+                judged = f"pending ({len(judged_seeds)} of {len(mod.SEEDS)} runs)"
             else:
-                judged = verdict([det[s][1] for s in RULE_SEEDS], [tr[s]["cost"] for s in RULE_SEEDS],
+                judged = verdict([det[s][1] for s in mod.SEEDS], [tr[s]["cost"] for s in mod.SEEDS],
                                  (p["cost_mean"], p["cost_std"]))
         md.append(f"| {env} | {algo} | {', '.join(map(str, seeds))} | {_cell([det[s][0] for s in seeds])} | "
                   f"{_cell([sto[s][0] for s in seeds if s in sto])} | {_cell(t_ret) if t_ret else '-'} | {band} | "
